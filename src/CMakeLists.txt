@@ -1,0 +1,15 @@
+# The core library, one static library per concern; hddnet_core bundles them.
+# Each folder's CMakeLists.txt defines hddnet_<folder>.
+add_subdirectory(util)
+add_subdirectory(image)
+add_subdirectory(database)
+add_subdirectory(nets)
+add_subdirectory(features)
+add_subdirectory(synth)
+add_subdirectory(controllers)
+add_subdirectory(training)
+
+add_library(hddnet_core INTERFACE)
+target_link_libraries(hddnet_core INTERFACE
+  hddnet_util hddnet_image hddnet_database hddnet_nets hddnet_features hddnet_synth
+  hddnet_controllers)

@@ -1,0 +1,1 @@
+# hddnet_controllers: to be filled

@@ -1,0 +1,1 @@
+# hddnet_database: to be filled

@@ -1,0 +1,1 @@
+# hddnet_features: to be filled

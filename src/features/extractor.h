@@ -1,0 +1,60 @@
+#pragma once
+// FeatureExtractor: the library entry point for HDD-Net features, shaped like
+// COLMAP's FeatureExtractor::Create(options) / Extract(bitmap, &keypoints, &descriptors).
+#include <memory>
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "features/types.h"
+
+namespace hddnet {
+
+namespace nets {
+struct ModelFileInfo;
+}
+
+struct HDDNetExtractionOptions {
+  // Keep at most this many keypoints (strongest first).
+  int max_num_features = 2048;
+  // Images whose longer side exceeds this are downscaled for the networks; keypoints
+  // are mapped back to full resolution.
+  int max_image_size = 1600;
+  // Model file; empty = the default model (models/hddnet_default.hddnet).
+  std::string model_path;
+  // Threads for the networks; -1 = all cores.
+  int num_threads = -1;
+  bool use_gpu = false;  // only when built against a CUDA LibTorch
+  // Extraction pyramid (release: factor sqrt(2), 5 down, 1 up).
+  double pyramid_factor = 1.4142135623730951;
+  int num_levels_down = 5;
+  int num_levels_up = 1;
+  // Single-scale: only the (possibly downscaled) input image, no pyramid at all.
+  bool single_scale = false;
+  int nms_size = 15;     // odd, window side in pixels of each level
+  int border_size = 15;  // pixels of each level's border without keypoints
+  // Refuse models with random weights unless this is set (tests, smoke runs).
+  bool allow_untrained_model = false;
+
+  void Check() const;  // throws Error naming the bad option
+  // Canonical text of the options that change the features (for resume checks).
+  std::string FeatureAffectingText() const;
+};
+
+class FeatureExtractor {
+ public:
+  virtual ~FeatureExtractor() = default;
+  static std::unique_ptr<FeatureExtractor> Create(const HDDNetExtractionOptions& options);
+
+  // gray: CV_32FC1 in [0, 1] (any size). mask: empty, or CV_8UC1 of the same size
+  // where 0 marks pixels without keypoints (COLMAP's mask convention). Keypoints come
+  // out in COLMAP's convention (types.h), sorted by decreasing score; descriptors are
+  // rows aligned with them.
+  virtual void Extract(const cv::Mat& gray, const cv::Mat& mask, FeatureKeypoints* keypoints,
+                       FeatureDescriptors* descriptors) = 0;
+
+  virtual const nets::ModelFileInfo& model_info() const = 0;
+  virtual std::string descriptor_type() const = 0;  // e.g. "hddnet-release-128"
+  virtual int descriptor_dim() const = 0;
+};
+
+}  // namespace hddnet

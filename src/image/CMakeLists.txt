@@ -1,0 +1,1 @@
+# hddnet_image: to be filled

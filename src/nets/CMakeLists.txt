@@ -1,0 +1,1 @@
+# hddnet_nets: to be filled

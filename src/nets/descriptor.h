@@ -1,0 +1,47 @@
+#pragma once
+// HDD-Net's multi-scale hybrid dense descriptor, both variants (model_config.h):
+// one definition used by inference and training.
+#include <torch/torch.h>
+
+#include "nets/model_config.h"
+
+namespace hddnet::nets {
+
+// The oriented hand-crafted filter bank: num_orientations x 1 x k x k, circularly
+// masked. Orientation r's filter is exactly the 90-degree rotation of orientation
+// r - num_orientations/4 (paper, 360 deg) or r - num_orientations/2 (release, 180 deg),
+// so rotating the image by 90 degrees permutes the channels exactly.
+torch::Tensor OrientedFilterBank(const DescriptorConfig& config);
+// The un-rotated base filter (k x k): Farid derivative or odd Gabor.
+torch::Tensor BaseFilter(const DescriptorConfig& config);
+
+class HybridDescriptorImpl : public torch::nn::Module {
+ public:
+  explicit HybridDescriptorImpl(const DescriptorConfig& config);
+  // image: B x 1 x H x W in [0, 1], H and W multiples of 4. Returns the raw (not
+  // normalised) B x dim x H/4 x W/4 map; cell (i, j) is centred on pixel (4i, 4j).
+  torch::Tensor forward(const torch::Tensor& image);
+  // The hand-crafted block on an already locally normalised level image, before its
+  // batch-norm: B x NumHandcraftedChannels() x H x W, orientation-pooled.
+  torch::Tensor HandcraftedFeatures(const torch::Tensor& normalized_image);
+
+  const DescriptorConfig& config() const { return config_; }
+
+ private:
+  torch::Tensor Level(const torch::Tensor& image, int level);
+  DescriptorConfig config_;
+  torch::Tensor filters_;  // buffer: the oriented filter bank
+  torch::nn::BatchNorm2d hc_bn_{nullptr};
+  torch::nn::Sequential trunk_{nullptr};
+  torch::nn::Sequential fusion_{nullptr};
+};
+TORCH_MODULE(HybridDescriptor);
+
+// Samples dense maps at keypoints: map B x D x h x w (cell (i, j) at pixel
+// (stride*i, stride*j)), points B x N x 2 as (x, y) in the map's full-resolution
+// pixel coordinates (origin at the first pixel's centre). Bilinear, L2-normalised:
+// returns B x N x D. Differentiable w.r.t. the map.
+torch::Tensor SampleDescriptors(const torch::Tensor& map, const torch::Tensor& points,
+                                int stride = DescriptorConfig::kStride);
+
+}  // namespace hddnet::nets

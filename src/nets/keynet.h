@@ -1,0 +1,40 @@
+#pragma once
+// Key.Net detector: the one definition used by inference and by training.
+#include <torch/torch.h>
+
+#include "nets/model_config.h"
+
+namespace hddnet::nets {
+
+class KeyNetImpl : public torch::nn::Module {
+ public:
+  explicit KeyNetImpl(const DetectorConfig& config);
+  // image: B x 1 x H x W grayscale in [0, 1] (the image divided by its maximum).
+  // Returns the B x 1 x H x W score map after ReLU.
+  torch::Tensor forward(const torch::Tensor& image);
+
+  const DetectorConfig& config() const { return config_; }
+
+ private:
+  DetectorConfig config_;
+  torch::Tensor sobel_x_, sobel_y_;  // buffers, 1 x 1 x 3 x 3
+  torch::nn::ModuleList blocks_{nullptr};  // conv -> BN -> ReLU, shared over levels
+  torch::nn::BatchNorm2d final_bn_{nullptr};
+  torch::nn::Conv2d last_conv_{nullptr};
+};
+TORCH_MODULE(KeyNet);
+
+// The 10 hand-crafted channels [dx, dx^2, dxx, dy, dy^2, dyy, dx*dy, dxx*dyy, dxy, dxy^2]
+// from unnormalised Sobel filters (zero padding), as in the release.
+torch::Tensor SobelFeatures(const torch::Tensor& x, const torch::Tensor& sobel_x,
+                            const torch::Tensor& sobel_y);
+
+// (x - mean) / (1 + std) over a k x k window with reflect padding; clip > 0 clamps
+// to [-clip, clip]. k must be odd.
+torch::Tensor LocalNorm(const torch::Tensor& x, int k, double clip);
+
+// Level l of an internal pyramid: normalised Gaussian (sigma) on the full-resolution
+// input, then bilinear resize (align_corners) to floor(H / factor^l).
+torch::Tensor PyramidLevel(const torch::Tensor& x, int level, double factor, double sigma);
+
+}  // namespace hddnet::nets

@@ -1,0 +1,1 @@
+# hddnet_synth: to be filled

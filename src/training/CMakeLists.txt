@@ -1,0 +1,1 @@
+# hddnet_training: to be filled

@@ -1,0 +1,100 @@
+#include "util/misc.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "util/error.h"
+
+namespace hddnet {
+
+std::string Trim(const std::string& s) {
+  size_t b = 0, e = s.size();
+  while (b < e && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
+  while (e > b && std::isspace(static_cast<unsigned char>(s[e - 1]))) --e;
+  return s.substr(b, e - b);
+}
+
+std::vector<std::string> Split(const std::string& s, char sep) {
+  std::vector<std::string> out;
+  std::string cur;
+  std::istringstream is(s);
+  while (std::getline(is, cur, sep)) out.push_back(cur);
+  if (!s.empty() && s.back() == sep) out.emplace_back();
+  return out;
+}
+
+std::string ToLower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return s;
+}
+
+bool EndsWithCaseInsensitive(const std::string& s, const std::string& suffix) {
+  if (suffix.size() > s.size()) return false;
+  return ToLower(s.substr(s.size() - suffix.size())) == ToLower(suffix);
+}
+
+std::vector<double> ParseDoubleList(const std::string& s, const std::string& what) {
+  std::vector<double> out;
+  if (Trim(s).empty()) return out;
+  for (const auto& part : Split(s, ',')) {
+    const std::string t = Trim(part);
+    char* end = nullptr;
+    const double v = std::strtod(t.c_str(), &end);
+    HDDNET_CHECK(!t.empty() && end && *end == '\0', what, ": '", t, "' is not a number (in '", s,
+                 "')");
+    out.push_back(v);
+  }
+  return out;
+}
+
+std::vector<int> ParseIntList(const std::string& s, const std::string& what) {
+  std::vector<int> out;
+  for (double v : ParseDoubleList(s, what)) {
+    HDDNET_CHECK(v == static_cast<int>(v), what, ": '", v, "' is not an integer");
+    out.push_back(static_cast<int>(v));
+  }
+  return out;
+}
+
+std::string ReadFileToString(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  HDDNET_CHECK(in, "cannot open file '", path, "'");
+  std::ostringstream os;
+  os << in.rdbuf();
+  HDDNET_CHECK(!in.bad(), "error reading file '", path, "'");
+  return os.str();
+}
+
+void WriteFileAtomic(const std::string& path, const std::string& content) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    HDDNET_CHECK(out, "cannot write file '", tmp, "'");
+    out.write(content.data(), static_cast<std::streamsize>(content.size()));
+    out.flush();
+    HDDNET_CHECK(out, "error writing file '", tmp, "' (disk full?)");
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  HDDNET_CHECK(!ec, "cannot rename '", tmp, "' to '", path, "': ", ec.message());
+}
+
+std::string FindDefaultModelFile(const std::string& file_name) {
+  namespace fs = std::filesystem;
+  if (const char* env = std::getenv("HDDNET_MODEL_DIR")) {
+    const fs::path p = fs::path(env) / file_name;
+    if (fs::exists(p)) return p.string();
+  }
+  for (const char* dir : {HDDNET_BUILD_MODEL_DIR, HDDNET_INSTALL_MODEL_DIR}) {
+    const fs::path p = fs::path(dir) / file_name;
+    if (fs::exists(p)) return p.string();
+  }
+  return "";
+}
+
+}  // namespace hddnet

@@ -1,0 +1,25 @@
+#pragma once
+#include <string>
+#include <vector>
+
+namespace hddnet {
+
+std::string Trim(const std::string& s);
+std::vector<std::string> Split(const std::string& s, char sep);
+bool EndsWithCaseInsensitive(const std::string& s, const std::string& suffix);
+std::string ToLower(std::string s);
+
+// Parses "1.0, 2,3" into doubles; throws Error mentioning `what` on bad input.
+std::vector<double> ParseDoubleList(const std::string& s, const std::string& what);
+std::vector<int> ParseIntList(const std::string& s, const std::string& what);
+
+// Reads a whole file (binary); throws Error naming the file.
+std::string ReadFileToString(const std::string& path);
+// Writes atomically: to path.tmp, then rename, so a crash never leaves half a file.
+void WriteFileAtomic(const std::string& path, const std::string& content);
+
+// Finds a default model file by name: the build tree's models/, then the install tree's.
+// Returns "" when neither has it.
+std::string FindDefaultModelFile(const std::string& file_name);
+
+}  // namespace hddnet

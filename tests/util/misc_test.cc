@@ -1,0 +1,39 @@
+#include "util/misc.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "util/error.h"
+
+namespace hddnet {
+namespace {
+
+TEST(Misc, SplitAndTrim) {
+  EXPECT_EQ(Split("a,b,,c", ','), (std::vector<std::string>{"a", "b", "", "c"}));
+  EXPECT_EQ(Trim("  x y \n"), "x y");
+}
+
+TEST(Misc, ParseDoubleListRejectsGarbage) {
+  EXPECT_EQ(ParseDoubleList("1, 2.5,3", "p"), (std::vector<double>{1, 2.5, 3}));
+  EXPECT_THROW(ParseDoubleList("1,abc", "camera_params"), Error);
+  try {
+    ParseDoubleList("1,abc", "camera_params");
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("camera_params"), std::string::npos);
+  }
+}
+
+TEST(Misc, WriteFileAtomicReplacesContent) {
+  const std::string dir = HDDNET_TEST_TMP_DIR "/misc";
+  std::filesystem::create_directories(dir);
+  const std::string path = dir + "/f.txt";
+  WriteFileAtomic(path, "one");
+  WriteFileAtomic(path, "two");
+  EXPECT_EQ(ReadFileToString(path), "two");
+  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+  EXPECT_THROW(ReadFileToString(dir + "/missing.txt"), Error);
+}
+
+}  // namespace
+}  // namespace hddnet
