@@ -56,6 +56,9 @@ set(HDDNET_INSTALL_MODEL_DIR "${CMAKE_INSTALL_FULL_DATADIR}/hddnet_colmap/models
 add_subdirectory(src)
 add_subdirectory(colmap_plugin)
 add_subdirectory(eval)
+if(EXISTS ${CMAKE_SOURCE_DIR}/train/CMakeLists.txt)
+  add_subdirectory(train)
+endif()
 add_subdirectory(pipelines)
 
 if(HDDNET_BUILD_TESTS)

@@ -7,7 +7,12 @@ add_subdirectory(nets)
 add_subdirectory(features)
 add_subdirectory(synth)
 add_subdirectory(controllers)
-add_subdirectory(training)
+# Modules owned by later stages are added when present.
+foreach(module matching evaluation geometry training)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()
 
 add_library(hddnet_core INTERFACE)
 target_link_libraries(hddnet_core INTERFACE

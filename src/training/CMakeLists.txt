@@ -1,1 +1,0 @@
-# hddnet_training: to be filled
