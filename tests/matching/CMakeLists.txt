@@ -1,0 +1,1 @@
+hddnet_add_test(matching_test matcher_test.cc LIBS hddnet_matching)
