@@ -1,1 +1,16 @@
-# colmap_plugin
+# hddnet_colmap: the COLMAP-style command layer. Each command is one Run<Command>(argc, argv)
+# that declares its options, parses them and calls the library; no algorithm lives here.
+set(HDDNET_COMMAND_SOURCES main.cc option_manager.cc feature_extractor_command.cc)
+# Commands contributed by other modules are compiled in when present.
+foreach(cmd generate_scene_command matcher_commands sfm_commands)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${cmd}.cc)
+    list(APPEND HDDNET_COMMAND_SOURCES ${cmd}.cc)
+    string(TOUPPER ${cmd} CMD_UPPER)
+    list(APPEND HDDNET_COMMAND_DEFS HDDNET_HAVE_${CMD_UPPER}=1)
+  endif()
+endforeach()
+add_executable(hddnet_colmap ${HDDNET_COMMAND_SOURCES})
+target_compile_definitions(hddnet_colmap PRIVATE ${HDDNET_COMMAND_DEFS})
+target_link_libraries(hddnet_colmap PRIVATE hddnet_core Boost::program_options)
+target_compile_options(hddnet_colmap PRIVATE ${HDDNET_WARNINGS})
+install(TARGETS hddnet_colmap RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,1 +1,7 @@
-# tests for src/nets
+hddnet_add_test(nets_test
+  model_config_test.cc
+  keynet_test.cc
+  descriptor_test.cc
+  hddnet_test.cc
+  model_file_test.cc
+  LIBS hddnet_nets)

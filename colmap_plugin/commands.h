@@ -1,0 +1,6 @@
+#pragma once
+// Entry points of the hddnet_colmap commands: argv[0] is the command name.
+namespace hddnet {
+int RunFeatureExtractor(int argc, char** argv);
+int RunGenerateScene(int argc, char** argv);
+}  // namespace hddnet

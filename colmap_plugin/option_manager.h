@@ -1,0 +1,36 @@
+#pragma once
+// COLMAP-style command-line options: "--Section.name value", every option listed with
+// its default by -h, unknown options rejected with a clear message.
+#include <boost/program_options.hpp>
+#include <string>
+
+namespace hddnet {
+
+class OptionManager {
+ public:
+  explicit OptionManager(const std::string& command);
+
+  template <typename T>
+  void Add(const std::string& name, T* value, const std::string& help) {
+    desc_.add_options()(name.c_str(), boost::program_options::value<T>(value)->default_value(*value),
+                        help.c_str());
+  }
+  // Required options have no default.
+  template <typename T>
+  void AddRequired(const std::string& name, T* value, const std::string& help) {
+    desc_.add_options()(name.c_str(), boost::program_options::value<T>(value)->required(),
+                        help.c_str());
+  }
+  void AddBool(const std::string& name, bool* value, const std::string& help);
+
+  // Returns false when the command should exit: after -h (exit_code 0) or a parse error
+  // (printed, exit_code 2).
+  bool Parse(int argc, char** argv, int* exit_code);
+  void PrintHelp() const;
+
+ private:
+  std::string command_;
+  boost::program_options::options_description desc_;
+};
+
+}  // namespace hddnet

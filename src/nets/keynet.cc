@@ -1,0 +1,95 @@
+#include "nets/keynet.h"
+
+#include <cmath>
+
+#include "nets/layers.h"
+
+namespace hddnet::nets {
+
+namespace F = torch::nn::functional;
+
+torch::Tensor LocalNorm(const torch::Tensor& x, int k, double clip) {
+  const int pad = k / 2;
+  // Reflect padding needs more pixels than the pad; tiny inputs fall back to replicate.
+  const bool reflect = x.size(2) > pad && x.size(3) > pad;
+  F::PadFuncOptions::mode_t mode = torch::kReplicate;
+  if (reflect) mode = torch::kReflect;
+  auto xp = F::pad(x, F::PadFuncOptions({pad, pad, pad, pad}).mode(mode));
+  // Separable box filter: O(2k) per pixel instead of O(k^2).
+  auto box = [&](const torch::Tensor& t) {
+    auto r = F::avg_pool2d(t, F::AvgPool2dFuncOptions({k, 1}).stride(1));
+    return F::avg_pool2d(r, F::AvgPool2dFuncOptions({1, k}).stride(1));
+  };
+  auto mean = box(xp);
+  auto mean2 = box(xp * xp);
+  auto std = torch::sqrt(torch::abs(mean2 - mean * mean)) + 1e-10;
+  auto y = (x - mean) / (1 + std);
+  if (clip > 0) y = torch::clamp(y, -clip, clip);
+  return y;
+}
+
+torch::Tensor PyramidLevel(const torch::Tensor& x, int level, double factor, double sigma) {
+  if (level == 0) return x;
+  const double s = std::pow(factor, level);
+  const auto h = static_cast<int64_t>(x.size(2) / s);
+  const auto w = static_cast<int64_t>(x.size(3) / s);
+  return ResizeBilinear(GaussianBlur(x, sigma), std::max<int64_t>(h, 1), std::max<int64_t>(w, 1));
+}
+
+torch::Tensor SobelFeatures(const torch::Tensor& x, const torch::Tensor& kx,
+                            const torch::Tensor& ky) {
+  auto dx = torch::conv2d(x, kx, {}, 1, 1);
+  auto dy = torch::conv2d(x, ky, {}, 1, 1);
+  auto dxx = torch::conv2d(dx, kx, {}, 1, 1);
+  auto dyy = torch::conv2d(dy, ky, {}, 1, 1);
+  auto dxy = torch::conv2d(dx, ky, {}, 1, 1);
+  return torch::cat({dx, dx * dx, dxx, dy, dy * dy, dyy, dx * dy, dxx * dyy, dxy, dxy * dxy},
+                    1);
+}
+
+KeyNetImpl::KeyNetImpl(const DetectorConfig& config) : config_(config) {
+  config_.Check();
+  const auto kx = torch::tensor({-1.f, 0.f, 1.f, -2.f, 0.f, 2.f, -1.f, 0.f, 1.f}).view({1, 1, 3, 3});
+  // "fixed_" buffers are derived from the configuration and not stored in model files.
+  sobel_x_ = register_buffer("fixed_sobel_x", kx);
+  sobel_y_ = register_buffer("fixed_sobel_y", kx.transpose(2, 3).contiguous());
+  blocks_ = register_module("blocks", torch::nn::ModuleList());
+  int in = 10;
+  for (int b = 0; b < config_.num_blocks; ++b) {
+    ConvBlockImpl::Options o;
+    o.in = in;
+    o.out = config_.num_filters;
+    o.kernel = config_.kernel_size;
+    o.bias = true;
+    o.bn = true;
+    o.bn_affine = true;
+    o.bn_eps = config_.bn_eps;
+    blocks_->push_back(ConvBlock(o));
+    in = config_.num_filters;
+  }
+  const int cat = config_.num_filters * config_.num_levels;
+  final_bn_ = register_module(
+      "final_bn",
+      torch::nn::BatchNorm2d(torch::nn::BatchNorm2dOptions(cat).eps(config_.bn_eps).momentum(0.01)));
+  last_conv_ = register_module(
+      "last_conv", torch::nn::Conv2d(torch::nn::Conv2dOptions(cat, 1, config_.kernel_size)
+                                         .padding(config_.kernel_size / 2)
+                                         .bias(true)));
+}
+
+torch::Tensor KeyNetImpl::forward(const torch::Tensor& image) {
+  const int64_t h = image.size(2), w = image.size(3);
+  std::vector<torch::Tensor> levels;
+  for (int l = 0; l < config_.num_levels; ++l) {
+    // HDD-Net's detector: normalised Gaussian sigma 1.5 on the full-resolution input.
+    auto x = LocalNorm(PyramidLevel(image, l, config_.level_factor, 1.5),
+                       config_.local_norm_size, 0.0);
+    auto f = SobelFeatures(x, sobel_x_, sobel_y_);
+    for (const auto& block : *blocks_) f = block->as<ConvBlockImpl>()->forward(f);
+    levels.push_back(ResizeBilinear(f, h, w));
+  }
+  auto y = final_bn_->forward(torch::cat(levels, 1));
+  return torch::relu(last_conv_->forward(y));
+}
+
+}  // namespace hddnet::nets

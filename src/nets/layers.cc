@@ -1,0 +1,78 @@
+#include "nets/layers.h"
+
+#include <cmath>
+
+namespace hddnet::nets {
+
+namespace F = torch::nn::functional;
+
+ConvBlockImpl::ConvBlockImpl(const Options& o) : options_(o) {
+  weight_ = register_parameter("weight", torch::empty({o.out, o.in, o.kernel, o.kernel}));
+  // He (fan-in) initialisation, as the release's variance_scaling_initializer.
+  torch::nn::init::kaiming_normal_(weight_, 0.0, torch::kFanIn, torch::kReLU);
+  if (o.bias) bias_ = register_parameter("bias", torch::zeros({o.out}));
+  if (o.bn) {
+    bn_ = register_module(
+        "bn", torch::nn::BatchNorm2d(
+                  torch::nn::BatchNorm2dOptions(o.out).eps(o.bn_eps).momentum(0.01).affine(
+                      o.bn_affine)));
+  }
+}
+
+torch::Tensor ConvBlockImpl::forward(const torch::Tensor& x) {
+  const int pad = options_.kernel / 2;
+  torch::Tensor y = torch::conv2d(x, weight_, bias_, options_.stride, pad);
+  if (bn_ && !folded_) y = bn_->forward(y);
+  if (options_.relu) y = torch::relu(y);
+  return y;
+}
+
+bool ConvBlockImpl::Fold() {
+  if (!bn_ || folded_) return false;
+  torch::NoGradGuard no_grad;
+  const auto inv_std = torch::rsqrt(bn_->running_var + options_.bn_eps);
+  auto scale = inv_std;
+  auto shift = -bn_->running_mean * inv_std;
+  if (options_.bn_affine) {
+    scale = scale * bn_->weight;
+    shift = shift * bn_->weight + bn_->bias;
+  }
+  torch::Tensor new_bias = shift.clone();
+  if (bias_.defined()) new_bias += bias_ * scale;
+  weight_.mul_(scale.view({-1, 1, 1, 1}));
+  if (bias_.defined()) {
+    bias_.copy_(new_bias);
+  } else {
+    bias_ = register_parameter("bias", new_bias, /*requires_grad=*/false);
+  }
+  folded_ = true;
+  return true;
+}
+
+torch::Tensor GaussianBlur(const torch::Tensor& x, double sigma) {
+  const int radius = static_cast<int>(std::ceil(2 * sigma));  // 7 taps for sigma 1.5
+  std::vector<float> taps;
+  double sum = 0;
+  for (int i = -radius; i <= radius; ++i) {
+    taps.push_back(static_cast<float>(std::exp(-i * i / (2 * sigma * sigma))));
+    sum += taps.back();
+  }
+  for (auto& t : taps) t = static_cast<float>(t / sum);
+  const auto k = torch::tensor(taps, x.options());
+  const int64_t n = static_cast<int64_t>(taps.size());
+  const int64_t c = x.size(1);
+  auto kv = k.view({1, 1, n, 1}).expand({c, 1, n, 1}).contiguous();
+  auto kh = k.view({1, 1, 1, n}).expand({c, 1, 1, n}).contiguous();
+  auto y = torch::conv2d(x, kv, {}, 1, torch::IntArrayRef{radius, 0}, 1, c);
+  return torch::conv2d(y, kh, {}, 1, torch::IntArrayRef{0, radius}, 1, c);
+}
+
+torch::Tensor ResizeBilinear(const torch::Tensor& x, int64_t h, int64_t w) {
+  if (x.size(2) == h && x.size(3) == w) return x;
+  return F::interpolate(x, F::InterpolateFuncOptions()
+                               .size(std::vector<int64_t>{h, w})
+                               .mode(torch::kBilinear)
+                               .align_corners(true));
+}
+
+}  // namespace hddnet::nets

@@ -1,0 +1,56 @@
+#include "nets/keynet.h"
+
+#include <gtest/gtest.h>
+
+#include "test_images.h"
+
+namespace hddnet::nets {
+namespace {
+
+TEST(KeyNet, ScoreMapShapeAndSign) {
+  torch::NoGradGuard g;
+  KeyNet net(DetectorConfig{});
+  net->eval();
+  auto img = testing::SmoothNoise(67, 90, 1);
+  auto s = net->forward(img);
+  ASSERT_EQ(s.sizes(), img.sizes());
+  EXPECT_GE(s.min().item<float>(), 0.f);  // ReLU score map
+}
+
+TEST(KeyNet, LocalNormIsInvariantToGainAndOffset) {
+  auto img = testing::SmoothNoise(80, 80, 2);
+  auto a = LocalNorm(img, 65, 0.0);
+  // (x - mean) / (1 + std): an offset cancels exactly.
+  auto b = LocalNorm(img + 0.3, 65, 0.0);
+  EXPECT_LT((a - b).abs().max().item<float>(), 1e-4);
+  // Mean of the normalised image over a window is ~0.
+  EXPECT_LT(a.mean().abs().item<float>(), 0.05);
+  auto c = LocalNorm(img * 50, 31, 6.0);
+  EXPECT_LE(c.abs().max().item<float>(), 6.0f + 1e-6f);
+}
+
+TEST(KeyNet, SobelChannelsOnARamp) {
+  // I(y, x) = x: dx = 8 inside (unnormalised Sobel), dy = 0, second derivatives 0.
+  auto ramp = torch::arange(20, torch::kFloat32).view({1, 1, 1, 20}).expand({1, 1, 20, 20});
+  const auto kx = torch::tensor({-1.f, 0.f, 1.f, -2.f, 0.f, 2.f, -1.f, 0.f, 1.f}).view({1, 1, 3, 3});
+  auto f = SobelFeatures(ramp.contiguous(), kx, kx.transpose(2, 3).contiguous());
+  ASSERT_EQ(f.size(1), 10);
+  EXPECT_FLOAT_EQ(f[0][0][10][10].item<float>(), 8.f);   // dx
+  EXPECT_FLOAT_EQ(f[0][1][10][10].item<float>(), 64.f);  // dx^2
+  EXPECT_FLOAT_EQ(f[0][2][10][10].item<float>(), 0.f);   // dxx
+  EXPECT_FLOAT_EQ(f[0][3][10][10].item<float>(), 0.f);   // dy
+}
+
+TEST(KeyNet, GradientsReachEveryParameter) {
+  KeyNet net(DetectorConfig{});
+  net->train();
+  auto s = net->forward(testing::SmoothNoise(48, 48, 3));
+  s.sum().backward();
+  for (const auto& p : net->named_parameters()) {
+    ASSERT_TRUE(p.value().grad().defined()) << p.key();
+    EXPECT_GT(p.value().grad().abs().sum().item<float>(), 0.f) << p.key();
+  }
+}
+
+}  // namespace
+}  // namespace hddnet::nets
