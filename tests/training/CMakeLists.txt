@@ -1,0 +1,1 @@
+hddnet_add_test(training_pair_generator_test pair_generator_test.cc LIBS hddnet_training)

@@ -1,0 +1,321 @@
+#include "training/pair_generator.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "util/error.h"
+
+namespace hddnet::training {
+namespace {
+namespace fs = std::filesystem;
+
+std::string TmpDir(const std::string& name) {
+  const std::string dir = std::string(HDDNET_TEST_TMP_DIR) + "/training_pairs/" + name;
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+// A textured colour image: smoothed noise.
+cv::Mat TexturedImage(int w, int h, uint64_t seed) {
+  cv::Mat noise(h, w, CV_8UC3);
+  cv::RNG rng(seed);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 256);
+  cv::GaussianBlur(noise, noise, cv::Size(), 1.5);
+  cv::normalize(noise, noise, 0, 255, cv::NORM_MINMAX);
+  return noise;
+}
+
+// Dark background with bright Gaussian blobs on a grid: each blob's centre is a planted
+// point whose exact position is known and can be re-found in any warped crop.
+cv::Mat BlobImage(int w, int h, int spacing, double sigma) {
+  cv::Mat img(h, w, CV_32F, cv::Scalar(20));
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      // Offset grid so blob centres are not at integer crop positions by construction.
+      const double gx = std::fmod(x + 0.37 * spacing, spacing) - spacing / 2.0;
+      const double gy = std::fmod(y + 0.61 * spacing, spacing) - spacing / 2.0;
+      img.at<float>(y, x) += 220.0f * std::exp(-(gx * gx + gy * gy) / (2 * sigma * sigma));
+    }
+  cv::Mat u8, bgr;
+  img.convertTo(u8, CV_8U);
+  cv::cvtColor(u8, bgr, cv::COLOR_GRAY2BGR);
+  return bgr;
+}
+
+// Intensity-weighted centroid of the blob near p (background subtracted).
+cv::Point2d Centroid(const cv::Mat& gray, cv::Point2d p, int r) {
+  double sw = 0, sx = 0, sy = 0;
+  const int cx = static_cast<int>(std::lround(p.x)), cy = static_cast<int>(std::lround(p.y));
+  for (int y = cy - r; y <= cy + r; ++y)
+    for (int x = cx - r; x <= cx + r; ++x) {
+      if (x < 0 || y < 0 || x >= gray.cols || y >= gray.rows) return {NAN, NAN};
+      const double v = std::max(0.0, gray.at<uint8_t>(y, x) - 40.0);
+      sw += v;
+      sx += v * x;
+      sy += v * y;
+    }
+  if (sw <= 0) return {-1e9, -1e9};  // nothing there: counts as a miss
+  return {sx / sw, sy / sw};
+}
+
+TEST(PairGenerator, HomographiesAreInverse) {
+  PairGeneratorOptions o;
+  const cv::Mat img = TexturedImage(500, 400, 1);
+  std::mt19937_64 rng(7);
+  for (int k = 0; k < 10; ++k) {
+    TrainingPair pair;
+    ASSERT_TRUE(GeneratePair(img, o, false, &rng, &pair));
+    EXPECT_EQ(pair.src.rows, 192);
+    EXPECT_EQ(pair.dst.cols, 192);
+    const Homography id = Multiply(pair.src_to_dst, pair.dst_to_src);
+    for (int i = 0; i < 9; ++i) EXPECT_NEAR(id[i], (i % 4 == 0) ? 1.0 : 0.0, 1e-9);
+    // Within the configured ranges: |det| of the affine part is scale^2 (skew has det 1).
+    const Homography& h = pair.dst_to_src;
+    const double det = h[0] * h[4] - h[1] * h[3];
+    EXPECT_GE(det, 0.25 - 1e-9);
+    EXPECT_LE(det, 4.0 + 1e-9);
+    // The crop centre maps to the crop centre.
+    const cv::Point2d c = Apply(h, {95.5, 95.5});
+    EXPECT_NEAR(c.x, 95.5, 1e-9);
+    EXPECT_NEAR(c.y, 95.5, 1e-9);
+  }
+}
+
+// The core correctness property: a point planted in the source crop is found in the
+// destination crop exactly where src_to_dst sends it.
+TEST(PairGenerator, PlantedPointsCorrespondExactly) {
+  PairGeneratorOptions o;
+  o.photometric = false;  // intensities untouched, so the centroids are clean
+  o.min_textured_fraction = 0.01;
+  const double sigma = 2.5;
+  const cv::Mat img = BlobImage(560, 480, 24, sigma);
+  std::mt19937_64 rng(42);
+  int checked = 0;
+  double worst = 0;
+  for (int k = 0; k < 8; ++k) {
+    TrainingPair pair;
+    ASSERT_TRUE(GeneratePair(img, o, false, &rng, &pair));
+    // Local maxima in src are the planted blobs.
+    for (int y = 12; y < 180; ++y)
+      for (int x = 12; x < 180; ++x) {
+        const uint8_t v = pair.src.at<uint8_t>(y, x);
+        if (v < 150) continue;
+        bool is_max = true;
+        for (int dy = -2; dy <= 2 && is_max; ++dy)
+          for (int dx = -2; dx <= 2; ++dx)
+            if ((dx || dy) && pair.src.at<uint8_t>(y + dy, x + dx) > v) is_max = false;
+        if (!is_max) continue;
+        const cv::Point2d ps = Centroid(pair.src, {double(x), double(y)}, 5);
+        const cv::Point2d pd = Apply(pair.src_to_dst, ps);
+        if (pd.x < 12 || pd.y < 12 || pd.x > 179 || pd.y > 179) continue;
+        // Blob footprint in dst depends on the scale; use a window that fits it.
+        const Homography& h = pair.src_to_dst;
+        const double f = h[0] * h[0] + h[1] * h[1] + h[3] * h[3] + h[4] * h[4];
+        const double det = h[0] * h[4] - h[1] * h[3];
+        const double smax = std::sqrt((f + std::sqrt(std::max(0.0, f * f - 4 * det * det))) / 2);
+        const double smin = std::abs(det) / smax;
+        if (smin < 0.7) continue;  // too small in dst for a clean centroid
+        const cv::Point2d found = Centroid(pair.dst, pd, static_cast<int>(std::ceil(3 * sigma * smax)));
+        if (std::isnan(found.x)) continue;  // window leaves the crop
+        const double err = std::hypot(found.x - pd.x, found.y - pd.y);
+        worst = std::max(worst, err);
+        ++checked;
+      }
+  }
+  EXPECT_GT(checked, 20);
+  EXPECT_LT(worst, 0.35) << "planted points are off in the destination crop";
+}
+
+TEST(PairGenerator, DestinationIsTheWarpedImage) {
+  // Without photometric change and antialiasing, dst(x) = src(H x) wherever H x lies in src.
+  PairGeneratorOptions o;
+  o.photometric = false;
+  o.antialias = false;
+  const cv::Mat img = TexturedImage(600, 500, 3);
+  std::mt19937_64 rng(5);
+  TrainingPair pair;
+  ASSERT_TRUE(GeneratePair(img, o, false, &rng, &pair));
+  cv::Mat srcf;
+  pair.src.convertTo(srcf, CV_32F);
+  double err = 0;
+  int n = 0;
+  for (int y = 0; y < 192; y += 3)
+    for (int x = 0; x < 192; x += 3) {
+      const cv::Point2d q = Apply(pair.dst_to_src, {double(x), double(y)});
+      if (q.x < 1 || q.y < 1 || q.x > 190 || q.y > 190) continue;
+      cv::Mat patch;
+      cv::getRectSubPix(srcf, {1, 1}, cv::Point2f(q.x, q.y), patch);
+      err += std::abs(patch.at<float>(0, 0) - pair.dst.at<uint8_t>(y, x));
+      ++n;
+    }
+  ASSERT_GT(n, 100);
+  // Both crops are bilinear resamplings of the same image: they agree up to the second
+  // interpolation's smoothing.
+  EXPECT_LT(err / n, 12.0);
+  // A wrong homography (its transpose) would not agree.
+  Homography wrong = pair.dst_to_src;
+  std::swap(wrong[1], wrong[3]);
+  std::swap(wrong[2], wrong[5]);
+  double err_wrong = 0;
+  int nw = 0;
+  for (int y = 0; y < 192; y += 3)
+    for (int x = 0; x < 192; x += 3) {
+      const cv::Point2d q = Apply(wrong, {double(x), double(y)});
+      if (q.x < 1 || q.y < 1 || q.x > 190 || q.y > 190) continue;
+      cv::Mat patch;
+      cv::getRectSubPix(srcf, {1, 1}, cv::Point2f(q.x, q.y), patch);
+      err_wrong += std::abs(patch.at<float>(0, 0) - pair.dst.at<uint8_t>(y, x));
+      ++nw;
+    }
+  ASSERT_GT(nw, 100);
+  EXPECT_GT(err_wrong / nw, 2 * err / n);
+}
+
+TEST(PairGenerator, IlluminationPairsHaveIdentityGeometryAndChangedIntensity) {
+  PairGeneratorOptions o;
+  const cv::Mat img = TexturedImage(400, 300, 9);
+  std::mt19937_64 rng(11);
+  TrainingPair pair;
+  ASSERT_TRUE(GeneratePair(img, o, true, &rng, &pair));
+  for (int i = 0; i < 9; ++i) EXPECT_NEAR(pair.dst_to_src[i], (i % 4 == 0) ? 1.0 : 0.0, 1e-12);
+  EXPECT_GT(cv::norm(pair.src, pair.dst, cv::NORM_L1) / pair.src.total(), 2.0);
+}
+
+TEST(PairGenerator, RejectsTexturelessAndTooSmallImages) {
+  PairGeneratorOptions o;
+  std::mt19937_64 rng(1);
+  TrainingPair pair;
+  const cv::Mat flat(400, 400, CV_8UC3, cv::Scalar(128, 128, 128));
+  EXPECT_FALSE(GeneratePair(flat, o, false, &rng, &pair));
+  const cv::Mat small = TexturedImage(100, 100, 2);
+  EXPECT_FALSE(GeneratePair(small, o, false, &rng, &pair));
+  EXPECT_LT(TexturedFraction(cv::Mat(64, 64, CV_8UC1, cv::Scalar(9)), 0.02), 1e-9);
+}
+
+TEST(PairGenerator, OptionsCheckNamesTheOption) {
+  PairGeneratorOptions o;
+  o.min_scale = 3.0;
+  try {
+    o.Check();
+    FAIL() << "Check() accepted min_scale > max_scale";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("min_scale"), std::string::npos);
+  }
+  EXPECT_NO_THROW(PairGeneratorOptions::KeyNetRanges().Check());
+  EXPECT_NE(PairGeneratorOptions().ToText(), PairGeneratorOptions::KeyNetRanges().ToText());
+}
+
+TEST(PairGenerator, EmptyMissingAndUnreadableFoldersGiveClearErrors) {
+  const std::string empty = TmpDir("empty");
+  try {
+    ListImageFiles(empty);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(empty), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("no images"), std::string::npos);
+  }
+  try {
+    ListImageFiles(empty + "/nope");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("does not exist"), std::string::npos);
+  }
+  const std::string bad = TmpDir("bad");
+  std::ofstream(bad + "/broken.jpg") << "not a jpeg";
+  try {
+    GeneratePairDataset(bad, PairGeneratorOptions());
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("broken.jpg"), std::string::npos);
+  }
+  // Readable but textureless images only: the error says no pair could be made.
+  const std::string flat = TmpDir("flat");
+  cv::imwrite(flat + "/a.png", cv::Mat(300, 300, CV_8UC1, cv::Scalar(77)));
+  try {
+    GeneratePairDataset(flat, PairGeneratorOptions());
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no training pair"), std::string::npos);
+  }
+}
+
+PairGeneratorOptions SmallOptions() {
+  PairGeneratorOptions o;
+  o.crop_size = 64;
+  o.pairs_per_image = 2;
+  o.val_pairs_per_image = 1;
+  o.val_fraction = 0.25;
+  return o;
+}
+
+std::string FolderOfImages(const std::string& name, int n) {
+  const std::string dir = TmpDir(name);
+  for (int i = 0; i < n; ++i) {
+    cv::imwrite(dir + "/img" + std::to_string(i) + ".png", TexturedImage(200, 160, 100 + i));
+  }
+  return dir;
+}
+
+TEST(PairGenerator, DatasetIsSeededAndSplitByImage) {
+  const std::string dir = FolderOfImages("split", 8);
+  const PairGeneratorOptions o = SmallOptions();
+  const PairDataset a = GeneratePairDataset(dir, o);
+  const PairDataset b = GeneratePairDataset(dir, o);
+  EXPECT_EQ(a.train.size(), 12u);  // 6 training images x 2
+  EXPECT_EQ(a.validation.size(), 2u);  // 2 validation images x 1
+  EXPECT_EQ(a.train.src, b.train.src);
+  EXPECT_EQ(a.validation.dst, b.validation.dst);
+  for (int ti : a.train.image_index)
+    for (int vi : a.validation.image_index) EXPECT_NE(ti, vi);
+  PairGeneratorOptions other = o;
+  other.seed = 99;
+  EXPECT_NE(GeneratePairDataset(dir, other).train.src, a.train.src);
+}
+
+TEST(PairGenerator, CacheRoundTripsAndRegeneratesOnChange) {
+  const std::string dir = FolderOfImages("cache", 4);
+  const std::string cache = TmpDir("cache_out") + "/pairs.bin";
+  PairGeneratorOptions o = SmallOptions();
+  const PairDataset first = LoadOrGeneratePairs(dir, o, cache);
+  EXPECT_FALSE(first.from_cache);
+  ASSERT_TRUE(fs::exists(cache));
+  const PairDataset second = LoadOrGeneratePairs(dir, o, cache);
+  EXPECT_TRUE(second.from_cache);
+  EXPECT_EQ(second.train.src, first.train.src);
+  EXPECT_EQ(second.train.dst, first.train.dst);
+  EXPECT_EQ(second.validation.src_to_dst, first.validation.src_to_dst);
+  EXPECT_EQ(second.image_files, first.image_files);
+
+  // A changed option makes the cache stale and regenerates it.
+  o.max_rotation_deg = 10;
+  PairDataset tmp;
+  EXPECT_EQ(ReadPairCache(cache, PairCacheHeader(dir, o), &tmp), CacheStatus::kStale);
+  const PairDataset third = LoadOrGeneratePairs(dir, o, cache);
+  EXPECT_FALSE(third.from_cache);
+  EXPECT_TRUE(LoadOrGeneratePairs(dir, o, cache).from_cache);
+
+  // A flipped byte is caught by the checksum.
+  {
+    std::fstream f(cache, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(-100, std::ios::end);
+    char c = 0;
+    f.read(&c, 1);
+    f.seekp(-100, std::ios::end);
+    c = static_cast<char>(c ^ 0x5a);
+    f.write(&c, 1);
+  }
+  EXPECT_EQ(ReadPairCache(cache, PairCacheHeader(dir, o), &tmp), CacheStatus::kCorrupt);
+  EXPECT_FALSE(LoadOrGeneratePairs(dir, o, cache).from_cache);
+  // A changed folder (an extra image) is stale too.
+  cv::imwrite(dir + "/extra.png", TexturedImage(200, 160, 999));
+  EXPECT_EQ(ReadPairCache(cache, PairCacheHeader(dir, o), &tmp), CacheStatus::kStale);
+}
+
+}  // namespace
+}  // namespace hddnet::training
