@@ -1,1 +1,4 @@
-# tests for src/database
+hddnet_add_test(database_test database_test.cc
+  LIBS hddnet_database SQLite::SQLite3)
+hddnet_add_test(database_colmap_test database_colmap_test.cc
+  LIBS hddnet_database SQLite::SQLite3)
