@@ -1,8 +1,10 @@
 # hddnet_training: synthetic pairs, HDD-Net's losses and the trainer behind hddnet_train.
 add_library(hddnet_training STATIC
-  pair_generator.cc)
+  config.cc
+  pair_generator.cc
+  losses.cc)
 target_include_directories(hddnet_training PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_include_directories(hddnet_training SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_compile_options(hddnet_training PRIVATE ${HDDNET_WARNINGS})
-target_link_libraries(hddnet_training PUBLIC hddnet_util opencv_core opencv_imgproc
-  opencv_imgcodecs)
+target_link_libraries(hddnet_training PUBLIC hddnet_util hddnet_nets ${TORCH_LIBRARIES}
+  opencv_core opencv_imgproc opencv_imgcodecs)

@@ -1,1 +1,3 @@
 hddnet_add_test(training_pair_generator_test pair_generator_test.cc LIBS hddnet_training)
+hddnet_add_test(training_config_test config_test.cc LIBS hddnet_training)
+hddnet_add_test(training_losses_test losses_test.cc LIBS hddnet_training)
