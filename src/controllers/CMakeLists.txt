@@ -1,1 +1,4 @@
-# hddnet_controllers: to be filled
+add_library(hddnet_controllers STATIC
+  feature_extraction.cc)
+target_link_libraries(hddnet_controllers PUBLIC hddnet_features hddnet_database hddnet_image hddnet_util)
+target_compile_options(hddnet_controllers PRIVATE ${HDDNET_WARNINGS})

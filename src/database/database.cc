@@ -358,13 +358,6 @@ void PairIdToImagePair(pair_t pair_id, image_t* image_id1, image_t* image_id2) {
   *image_id1 = static_cast<image_t>((pair_id - *image_id2) / kMaxNumImages);
 }
 
-int CameraModelNumParams(int model_id) {
-  // COLMAP 3.8 src/base/camera_models.h, in id order.
-  static const int kNumParams[] = {3, 4, 4, 5, 8, 8, 12, 5, 4, 5, 12};
-  if (model_id < 0 || model_id >= static_cast<int>(sizeof(kNumParams) / sizeof(int))) return -1;
-  return kNumParams[model_id];
-}
-
 // --- Open / schema -------------------------------------------------------------------
 
 Database::Database(const std::string& path, sqlite3* db) : path_(path), db_(db) {}
@@ -552,9 +545,9 @@ size_t Database::NumFeatureRecords() const { return CountRows("hddnet_features")
 namespace {
 
 void CheckCamera(const std::string& path, const Camera& camera) {
+  HDDNET_CHECK(ExistsCameraModelWithId(camera.model_id), "Database ", path, ": camera model id ",
+               camera.model_id, " is not a COLMAP 3.8 model");
   const int num_params = CameraModelNumParams(camera.model_id);
-  HDDNET_CHECK(num_params >= 0, "Database ", path, ": camera model id ", camera.model_id,
-               " is not a COLMAP 3.8 model");
   HDDNET_CHECK(static_cast<int>(camera.params.size()) == num_params, "Database ", path,
                ": camera model ", camera.model_id, " needs ", num_params, " params, got ",
                camera.params.size());

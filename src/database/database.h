@@ -40,6 +40,7 @@
 #include <Eigen/Core>
 
 #include "features/types.h"
+#include "image/camera_models.h"
 
 struct sqlite3;
 
@@ -57,14 +58,6 @@ pair_t ImagePairToPairId(image_t image_id1, image_t image_id2);
 // Inverse of ImagePairToPairId: *image_id1 < *image_id2.
 void PairIdToImagePair(pair_t pair_id, image_t* image_id1, image_t* image_id2);
 
-// Number of parameters of a COLMAP 3.8 camera model id (0 SIMPLE_PINHOLE ...
-// 10 THIN_PRISM_FISHEYE); -1 for an unknown id.
-int CameraModelNumParams(int model_id);
-
-// COLMAP 3.8 camera model ids used in this project.
-constexpr int kCameraModelSimplePinhole = 0;
-constexpr int kCameraModelPinhole = 1;
-constexpr int kCameraModelSimpleRadial = 2;
 
 // COLMAP 3.8 TwoViewGeometry::ConfigurationType values.
 constexpr int kTwoViewUndefined = 0;
@@ -83,7 +76,7 @@ constexpr const char* kDescriptorTypeFloat32 = "float32";
 
 struct Camera {
   camera_t camera_id = 0;
-  int model_id = kCameraModelPinhole;
+  int model_id = kPinhole;
   uint64_t width = 0, height = 0;
   std::vector<double> params;  // stored as a float64 blob
   bool prior_focal_length = false;

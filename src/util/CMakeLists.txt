@@ -1,4 +1,5 @@
 add_library(hddnet_util STATIC
+  allocator.cc
   hash.cc
   misc.cc
   timer.cc)

@@ -194,7 +194,7 @@ SyntheticScene WriteSyntheticScene(const std::string& path) {
     const Eigen::Vector3d t = -R * center;
 
     Camera camera;
-    camera.model_id = kCameraModelPinhole;
+    camera.model_id = kPinhole;
     camera.width = kWidth;
     camera.height = kHeight;
     // Principal point (320, 240) is the image centre in COLMAP's convention, so the

@@ -99,7 +99,7 @@ class RawDb {
 
 Camera MakeCamera(double f = 500) {
   Camera camera;
-  camera.model_id = kCameraModelPinhole;
+  camera.model_id = kPinhole;
   camera.width = 640;
   camera.height = 480;
   camera.params = {f, f + 1, 320, 240};
@@ -180,16 +180,6 @@ TEST(PairId, MatchesColmapFormula) {
   }
 }
 
-TEST(CameraModels, NumParams) {
-  EXPECT_EQ(CameraModelNumParams(kCameraModelSimplePinhole), 3);
-  EXPECT_EQ(CameraModelNumParams(kCameraModelPinhole), 4);
-  EXPECT_EQ(CameraModelNumParams(kCameraModelSimpleRadial), 4);
-  EXPECT_EQ(CameraModelNumParams(4), 8);   // OPENCV
-  EXPECT_EQ(CameraModelNumParams(10), 12); // THIN_PRISM_FISHEYE
-  EXPECT_EQ(CameraModelNumParams(11), -1);
-  EXPECT_EQ(CameraModelNumParams(-1), -1);
-}
-
 TEST(Database, NewDatabaseHasColmapSchemaAndPragmas) {
   const std::string path = TestDir() + "/new.db";
   { auto db = Database::Open(path); }
@@ -214,7 +204,7 @@ TEST(Database, CamerasRoundTrip) {
   auto db = Database::Open(TestDir() + "/db.db");
   Camera a = MakeCamera(400);
   Camera b;
-  b.model_id = kCameraModelSimpleRadial;
+  b.model_id = kSimpleRadial;
   b.width = 1920;
   b.height = 1080;
   b.params = {1234.5, 960, 540, -0.0324};

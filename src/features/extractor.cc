@@ -1,0 +1,258 @@
+#include "features/extractor.h"
+
+#include <algorithm>
+#include <cmath>
+#include <iostream>
+#include <numeric>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <thread>
+
+#include "features/keypoint_selection.h"
+#include "nets/hddnet.h"
+#include "nets/model_file.h"
+#include "util/allocator.h"
+#include "util/error.h"
+#include "util/misc.h"
+
+namespace hddnet {
+
+void HDDNetExtractionOptions::Check() const {
+  HDDNET_CHECK(max_num_features > 0, "--HDDNetExtraction.max_num_features must be > 0");
+  HDDNET_CHECK(max_image_size >= 64, "--HDDNetExtraction.max_image_size must be >= 64");
+  HDDNET_CHECK(num_threads == -1 || num_threads > 0,
+               "--HDDNetExtraction.num_threads must be -1 (all cores) or > 0");
+  HDDNET_CHECK(pyramid_factor > 1.0, "--HDDNetExtraction.pyramid_factor must be > 1");
+  HDDNET_CHECK(num_levels_down >= 0 && num_levels_down <= 16,
+               "--HDDNetExtraction.num_levels_down must be in [0, 16]");
+  HDDNET_CHECK(num_levels_up >= 0 && num_levels_up <= 3,
+               "--HDDNetExtraction.num_levels_up must be in [0, 3]");
+  HDDNET_CHECK(nms_size >= 1 && nms_size % 2 == 1, "--HDDNetExtraction.nms_size must be odd");
+  HDDNET_CHECK(border_size >= 0, "--HDDNetExtraction.border_size must be >= 0");
+  HDDNET_CHECK(!use_gpu || torch::cuda::is_available(),
+               "--HDDNetExtraction.use_gpu 1: this build's LibTorch has no CUDA device");
+}
+
+std::string HDDNetExtractionOptions::FeatureAffectingText() const {
+  std::ostringstream os;
+  os.precision(17);
+  os << "max_num_features=" << max_num_features << ";max_image_size=" << max_image_size
+     << ";pyramid_factor=" << pyramid_factor << ";num_levels_down=" << num_levels_down
+     << ";num_levels_up=" << num_levels_up << ";single_scale=" << single_scale
+     << ";nms_size=" << nms_size << ";border_size=" << border_size;
+  return os.str();
+}
+
+namespace {
+
+// One level of the extraction pyramid.
+struct Level {
+  cv::Mat image;       // CV_32FC1, cropped to multiples of 4
+  double sx = 1, sy = 1;  // original-image pixels per level pixel
+};
+
+torch::Tensor ToTensor(const cv::Mat& m) {
+  return torch::from_blob(const_cast<float*>(m.ptr<float>()), {1, 1, m.rows, m.cols},
+                          torch::kFloat32)
+      .clone();
+}
+
+class HDDNetFeatureExtractor : public FeatureExtractor {
+ public:
+  explicit HDDNetFeatureExtractor(const HDDNetExtractionOptions& options) : options_(options) {
+    options_.Check();
+    ConfigureAllocatorForLargeTensors();
+    std::string path = options_.model_path;
+    if (path.empty()) {
+      path = FindDefaultModelFile(nets::kDefaultModelFileName);
+      HDDNET_CHECK(!path.empty(), "no model file given and no default model '",
+                   nets::kDefaultModelFileName, "' found in '", HDDNET_BUILD_MODEL_DIR, "' or '",
+                   HDDNET_INSTALL_MODEL_DIR,
+                   "': pass --HDDNetExtraction.model_path (models are made by hddnet_train)");
+    }
+    model_ = nets::LoadModelFile(path, &info_);
+    HDDNET_CHECK(info_.IsTrained() || options_.allow_untrained_model, "model file '", path,
+                 "' holds random (untrained) weights, whose features are meaningless; pass "
+                 "--HDDNetExtraction.allow_untrained_model 1 only for smoke tests");
+    if (!info_.IsTrained()) {
+      std::cerr << "WARNING: model '" << path
+                << "' is UNTRAINED (random weights): features are not meaningful\n";
+    }
+    model_->eval();
+    nets::FoldBatchNorm(model_);
+    if (options_.use_gpu) {
+      device_ = torch::Device(torch::kCUDA);
+      model_->to(device_);
+    }
+    const int threads = options_.num_threads > 0
+                            ? options_.num_threads
+                            : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    torch::set_num_threads(threads);
+  }
+
+  void Extract(const cv::Mat& gray, const cv::Mat& mask, FeatureKeypoints* keypoints,
+               FeatureDescriptors* descriptors) override {
+    HDDNET_CHECK(!gray.empty() && gray.type() == CV_32FC1,
+                 "Extract: expected a non-empty CV_32FC1 image");
+    HDDNET_CHECK(mask.empty() || (mask.type() == CV_8UC1 && mask.size() == gray.size()),
+                 "Extract: the mask must be CV_8UC1 of the image's size");
+    torch::InferenceMode inference;
+    const std::vector<Level> levels = BuildPyramid(gray);
+    std::vector<double> areas;
+    for (const auto& l : levels) areas.push_back(static_cast<double>(l.image.total()));
+    const std::vector<int> quotas = PointsPerLevel(options_.max_num_features, areas);
+
+    std::vector<std::vector<ScorePeak>> peaks(levels.size());
+    std::vector<torch::Tensor> inputs(levels.size());
+    std::vector<size_t> counts(levels.size());
+    for (size_t l = 0; l < levels.size(); ++l) {
+      inputs[l] = ToTensor(levels[l].image).to(device_);
+      auto score = model_->detector->forward(inputs[l]).to(torch::kCPU).contiguous();
+      cv::Mat smap(levels[l].image.rows, levels[l].image.cols, CV_32FC1, score.data_ptr<float>());
+      peaks[l] = FindLocalMaxima(smap, options_.nms_size, options_.border_size);
+      if (!mask.empty()) FilterMasked(levels[l], mask, &peaks[l]);
+      counts[l] = peaks[l].size();
+    }
+    const std::vector<int> take = TakePerLevel(counts, quotas);
+
+    struct Candidate {
+      FeatureKeypoint kp;
+      size_t level, row;
+    };
+    std::vector<Candidate> all;
+    std::vector<torch::Tensor> level_desc(levels.size());
+    for (size_t l = 0; l < levels.size(); ++l) {
+      if (take[l] == 0) continue;  // the descriptor is only run where points were kept
+      auto pts = torch::empty({1, take[l], 2});
+      auto acc = pts.accessor<float, 3>();
+      for (int i = 0; i < take[l]; ++i) {
+        const auto& p = peaks[l][i];
+        acc[0][i][0] = static_cast<float>(p.x);
+        acc[0][i][1] = static_cast<float>(p.y);
+        FeatureKeypoint kp;
+        // Pixel (u, v) of a level covers [u, u+1) x sx original pixels: its centre in
+        // COLMAP's convention is (u + 0.5) * sx.
+        kp.x = static_cast<float>((p.x + 0.5) * levels[l].sx);
+        kp.y = static_cast<float>((p.y + 0.5) * levels[l].sy);
+        kp.scale = static_cast<float>(std::sqrt(levels[l].sx * levels[l].sy));
+        kp.score = p.score;
+        kp.level = static_cast<int>(l);
+        all.push_back({kp, l, static_cast<size_t>(i)});
+      }
+      auto dense = model_->descriptor->forward(inputs[l]);
+      level_desc[l] = nets::SampleDescriptors(dense, pts.to(device_))[0].to(torch::kCPU).contiguous();
+    }
+    std::stable_sort(all.begin(), all.end(), [](const Candidate& a, const Candidate& b) {
+      return a.kp.score > b.kp.score;
+    });
+    if (all.size() > static_cast<size_t>(options_.max_num_features))
+      all.resize(options_.max_num_features);
+
+    const int dim = descriptor_dim();
+    keypoints->clear();
+    keypoints->reserve(all.size());
+    descriptors->resize(static_cast<Eigen::Index>(all.size()), dim);
+    for (size_t i = 0; i < all.size(); ++i) {
+      keypoints->push_back(all[i].kp);
+      const float* src = level_desc[all[i].level].data_ptr<float>() + all[i].row * dim;
+      std::copy(src, src + dim, descriptors->row(static_cast<Eigen::Index>(i)).data());
+    }
+  }
+
+  const nets::ModelFileInfo& model_info() const override { return info_; }
+  std::string descriptor_type() const override {
+    return "hddnet-" + nets::DescriptorVariantName(info_.config.descriptor.variant) + "-" +
+           std::to_string(descriptor_dim());
+  }
+  int descriptor_dim() const override { return info_.config.descriptor.dim; }
+
+ private:
+  // The release's pyramid: the (possibly downscaled) image, num_levels_up levels
+  // upsampled by the factor (bilinear, no smoothing) and num_levels_down levels each
+  // smoothed (sigma = 2 * factor / 6, as skimage's pyramid_reduce) and reduced from the
+  // previous one. Every level is divided by the image maximum and cropped to a multiple
+  // of 4 (bottom/right), which the descriptor's 1/4 map needs.
+  std::vector<Level> BuildPyramid(const cv::Mat& gray) const {
+    const double ow = gray.cols, oh = gray.rows;
+    cv::Mat base = gray;
+    const int longer = std::max(gray.cols, gray.rows);
+    if (longer > options_.max_image_size) {
+      const double s = static_cast<double>(options_.max_image_size) / longer;
+      cv::resize(gray, base,
+                 cv::Size(std::max(1, static_cast<int>(std::lround(gray.cols * s))),
+                          std::max(1, static_cast<int>(std::lround(gray.rows * s)))),
+                 0, 0, cv::INTER_AREA);
+    }
+    double max_val = 0;
+    cv::minMaxLoc(base, nullptr, &max_val);
+    if (max_val > 0) base = base / max_val;
+
+    std::vector<cv::Mat> images;  // finest first
+    const double f = options_.pyramid_factor;
+    if (!options_.single_scale) {
+      for (int k = options_.num_levels_up; k >= 1; --k) {
+        cv::Mat up;
+        const double s = std::pow(f, k);
+        cv::resize(base, up,
+                   cv::Size(static_cast<int>(std::lround(base.cols * s)),
+                            static_cast<int>(std::lround(base.rows * s))),
+                   0, 0, cv::INTER_LINEAR);
+        images.push_back(up);
+      }
+    }
+    images.push_back(base);
+    if (!options_.single_scale) {
+      cv::Mat prev = base;
+      for (int k = 1; k <= options_.num_levels_down; ++k) {
+        cv::Mat blurred, down;
+        const double sigma = 2.0 * f / 6.0;
+        cv::GaussianBlur(prev, blurred, cv::Size(0, 0), sigma, sigma, cv::BORDER_REFLECT);
+        cv::resize(blurred, down,
+                   cv::Size(static_cast<int>(std::ceil(prev.cols / f)),
+                            static_cast<int>(std::ceil(prev.rows / f))),
+                   0, 0, cv::INTER_LINEAR);
+        images.push_back(down);
+        prev = down;
+      }
+    }
+    // A level must fit the NMS window inside its border, and the networks' windows.
+    const int min_side = std::max(2 * options_.border_size + options_.nms_size, 32);
+    std::vector<Level> levels;
+    for (const auto& img : images) {
+      const int w = img.cols / 4 * 4, h = img.rows / 4 * 4;
+      if (std::min(w, h) < min_side) continue;
+      Level l;
+      l.sx = ow / img.cols;
+      l.sy = oh / img.rows;
+      l.image = img(cv::Rect(0, 0, w, h)).clone();
+      levels.push_back(std::move(l));
+    }
+    HDDNET_CHECK(!levels.empty(), "image of ", gray.cols, "x", gray.rows,
+                 " is too small for extraction (needs at least ", min_side, " pixels per side)");
+    return levels;
+  }
+
+  // No keypoints where the original-resolution mask is 0.
+  static void FilterMasked(const Level& level, const cv::Mat& mask, std::vector<ScorePeak>* peaks) {
+    std::vector<ScorePeak> kept;
+    for (const auto& p : *peaks) {
+      const int x = std::min(mask.cols - 1, static_cast<int>((p.x + 0.5) * level.sx));
+      const int y = std::min(mask.rows - 1, static_cast<int>((p.y + 0.5) * level.sy));
+      if (mask.at<uint8_t>(y, x) != 0) kept.push_back(p);
+    }
+    peaks->swap(kept);
+  }
+
+  HDDNetExtractionOptions options_;
+  nets::ModelFileInfo info_;
+  nets::HDDNet model_{nullptr};
+  torch::Device device_{torch::kCPU};
+};
+
+}  // namespace
+
+std::unique_ptr<FeatureExtractor> FeatureExtractor::Create(const HDDNetExtractionOptions& options) {
+  return std::make_unique<HDDNetFeatureExtractor>(options);
+}
+
+}  // namespace hddnet

@@ -1,0 +1,56 @@
+#include "features/keypoint_selection.h"
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+#include "util/error.h"
+
+namespace hddnet {
+
+std::vector<ScorePeak> FindLocalMaxima(const cv::Mat& score, int nms_size, int border) {
+  HDDNET_CHECK(score.type() == CV_32FC1, "FindLocalMaxima: score map must be CV_32FC1");
+  HDDNET_CHECK(nms_size >= 1 && nms_size % 2 == 1, "nms_size must be odd and >= 1");
+  cv::Mat local_max;
+  // Dilation pads with -inf-like values, so a border pixel is compared with its
+  // in-image neighbours only.
+  cv::dilate(score, local_max,
+             cv::getStructuringElement(cv::MORPH_RECT, cv::Size(nms_size, nms_size)));
+  std::vector<ScorePeak> peaks;
+  for (int y = border; y < score.rows - border; ++y) {
+    const float* s = score.ptr<float>(y);
+    const float* m = local_max.ptr<float>(y);
+    for (int x = border; x < score.cols - border; ++x) {
+      if (s[x] > 0.f && s[x] == m[x]) peaks.push_back({x, y, s[x]});
+    }
+  }
+  std::stable_sort(peaks.begin(), peaks.end(),
+                   [](const ScorePeak& a, const ScorePeak& b) { return a.score > b.score; });
+  return peaks;
+}
+
+std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas) {
+  double total = 0;
+  for (double a : level_areas) total += a;
+  std::vector<int> q;
+  for (double a : level_areas) {
+    q.push_back(total > 0 ? static_cast<int>(std::floor(num_points * a / total)) : 0);
+  }
+  return q;
+}
+
+std::vector<int> TakePerLevel(const std::vector<size_t>& num_candidates,
+                              const std::vector<int>& quotas) {
+  HDDNET_CHECK(num_candidates.size() == quotas.size(), "TakePerLevel: size mismatch");
+  std::vector<int> take(quotas.size(), 0);
+  long cumulative_quota = 0, taken = 0;
+  for (size_t l = 0; l < quotas.size(); ++l) {
+    cumulative_quota += quotas[l];
+    const long want = std::max(0L, cumulative_quota - taken);
+    take[l] = static_cast<int>(std::min<long>(want, static_cast<long>(num_candidates[l])));
+    taken += take[l];
+  }
+  return take;
+}
+
+}  // namespace hddnet

@@ -1,0 +1,167 @@
+#include "features/extractor.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <set>
+#include <opencv2/imgproc.hpp>
+
+#include "nets/model_file.h"
+#include "testing/blob_model.h"
+#include "util/error.h"
+
+namespace hddnet {
+namespace {
+
+std::string BlobModelPath() {
+  static const std::string path = [] {
+    const std::string dir = HDDNET_TEST_TMP_DIR "/features";
+    std::filesystem::create_directories(dir);
+    const std::string p = dir + "/blob.hddnet";
+    testing::WriteBlobDetectorModel(p);
+    return p;
+  }();
+  return path;
+}
+
+// Dark image with bright Gaussian blobs centred on array pixels.
+cv::Mat BlobImage(int w, int h, const std::vector<cv::Point3d>& blobs /* x, y, sigma */) {
+  cv::Mat img(h, w, CV_32FC1, cv::Scalar(0.1));
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      for (const auto& b : blobs) {
+        const double d2 = (x - b.x) * (x - b.x) + (y - b.y) * (y - b.y);
+        img.at<float>(y, x) += static_cast<float>(0.8 * std::exp(-d2 / (2 * b.z * b.z)));
+      }
+  return img;
+}
+
+HDDNetExtractionOptions TestOptions() {
+  HDDNetExtractionOptions o;
+  o.model_path = BlobModelPath();
+  o.allow_untrained_model = true;
+  o.num_threads = 2;
+  return o;
+}
+
+const FeatureKeypoint* Nearest(const FeatureKeypoints& kps, double x, double y) {
+  const FeatureKeypoint* best = nullptr;
+  double bd = 1e9;
+  for (const auto& k : kps) {
+    const double d = std::hypot(k.x - x, k.y - y);
+    if (d < bd) bd = d, best = &k;
+  }
+  return best;
+}
+
+TEST(Extractor, RefusesUntrainedModelsByDefault) {
+  auto o = TestOptions();
+  o.allow_untrained_model = false;
+  EXPECT_THROW(FeatureExtractor::Create(o), Error);
+}
+
+TEST(Extractor, SingleScaleKeypointsUseColmapPixelConvention) {
+  auto o = TestOptions();
+  o.single_scale = true;
+  auto ex = FeatureExtractor::Create(o);
+  const cv::Mat img = BlobImage(160, 120, {{60, 50, 3}, {110, 70, 3}});
+  FeatureKeypoints kps;
+  FeatureDescriptors desc;
+  ex->Extract(img, cv::Mat(), &kps, &desc);
+  ASSERT_GE(kps.size(), 2u);
+  ASSERT_EQ(desc.rows(), static_cast<Eigen::Index>(kps.size()));
+  EXPECT_EQ(desc.cols(), 128);
+  // The two strongest are the blobs, at array centre + 0.5, scale 1 (single level).
+  for (auto [x, y] : {std::pair{60, 50}, std::pair{110, 70}}) {
+    const auto* k = Nearest(kps, x + 0.5, y + 0.5);
+    EXPECT_FLOAT_EQ(k->x, x + 0.5f);
+    EXPECT_FLOAT_EQ(k->y, y + 0.5f);
+    EXPECT_FLOAT_EQ(k->scale, 1.f);
+    EXPECT_EQ(k->level, 0);
+  }
+  EXPECT_GE(kps[0].score, kps[1].score);
+  for (Eigen::Index i = 0; i < desc.rows(); ++i) EXPECT_NEAR(desc.row(i).norm(), 1.f, 1e-4);
+}
+
+TEST(Extractor, MultiScaleKeypointsCarryTheirLevelScaleInOriginalPixels) {
+  auto ex = FeatureExtractor::Create(TestOptions());
+  const cv::Mat img = BlobImage(320, 240, {{80.3, 120.6, 2.0}, {220.7, 110.2, 8.0}});
+  FeatureKeypoints kps;
+  FeatureDescriptors desc;
+  ex->Extract(img, cv::Mat(), &kps, &desc);
+  ASSERT_FALSE(kps.empty());
+  // Level l of the release pyramid (1 up-level) spans sqrt(2)^(l - 1) original pixels,
+  // up to the rounding of level sizes.
+  std::set<int> levels;
+  for (const auto& k : kps) {
+    EXPECT_NEAR(k.scale, std::pow(std::sqrt(2.0), k.level - 1), 0.02 * k.scale) << k.level;
+    levels.insert(k.level);
+  }
+  EXPECT_GE(levels.size(), 3u);  // really multi-scale
+  // Both blobs are found, within one level pixel of their centre (COLMAP convention).
+  for (auto [x, y] : {std::pair{80.3, 120.6}, std::pair{220.7, 110.2}}) {
+    const auto* k = Nearest(kps, x + 0.5, y + 0.5);
+    ASSERT_TRUE(k);
+    EXPECT_LT(std::hypot(k->x - (x + 0.5), k->y - (y + 0.5)), k->scale) << x << "," << y;
+  }
+}
+
+TEST(Extractor, DownscaledImagesMapBackToFullResolution) {
+  auto o = TestOptions();
+  o.single_scale = true;
+  o.max_image_size = 160;  // the 320 x 240 image is processed at 160 x 120
+  auto ex = FeatureExtractor::Create(o);
+  const cv::Mat img = BlobImage(320, 240, {{121, 101, 6}});
+  FeatureKeypoints kps;
+  FeatureDescriptors desc;
+  ex->Extract(img, cv::Mat(), &kps, &desc);
+  ASSERT_FALSE(kps.empty());
+  EXPECT_LT(std::hypot(kps[0].x - 121.5, kps[0].y - 101.5), 2.0);
+  EXPECT_FLOAT_EQ(kps[0].scale, 2.f);
+}
+
+TEST(Extractor, MaskAndBudget) {
+  auto o = TestOptions();
+  o.single_scale = true;
+  auto ex = FeatureExtractor::Create(o);
+  const cv::Mat img = BlobImage(160, 120, {{40, 60, 3}, {120, 60, 3}});
+  cv::Mat mask(120, 160, CV_8UC1, cv::Scalar(255));
+  mask(cv::Rect(80, 0, 80, 120)).setTo(0);  // right half masked out
+  FeatureKeypoints kps;
+  FeatureDescriptors desc;
+  ex->Extract(img, mask, &kps, &desc);
+  ASSERT_FALSE(kps.empty());
+  for (const auto& k : kps) EXPECT_LT(k.x, 80.f);
+  o.max_num_features = 1;
+  FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &kps, &desc);
+  EXPECT_EQ(kps.size(), 1u);
+  EXPECT_EQ(desc.rows(), 1);
+}
+
+TEST(Extractor, PaperVariantGives256d) {
+  const std::string p = HDDNET_TEST_TMP_DIR "/features/blob_paper.hddnet";
+  testing::WriteBlobDetectorModel(p, nets::ModelConfig::Paper());
+  auto o = TestOptions();
+  o.model_path = p;
+  auto ex = FeatureExtractor::Create(o);
+  EXPECT_EQ(ex->descriptor_dim(), 256);
+  EXPECT_EQ(ex->descriptor_type(), "hddnet-paper-256");
+  FeatureKeypoints kps;
+  FeatureDescriptors desc;
+  ex->Extract(BlobImage(128, 96, {{60, 50, 3}}), cv::Mat(), &kps, &desc);
+  EXPECT_EQ(desc.cols(), 256);
+}
+
+TEST(ExtractionOptions, CheckNamesTheOption) {
+  HDDNetExtractionOptions o;
+  o.nms_size = 4;
+  try {
+    o.Check();
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("nms_size"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace hddnet
