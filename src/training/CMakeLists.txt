@@ -2,7 +2,8 @@
 add_library(hddnet_training STATIC
   config.cc
   pair_generator.cc
-  losses.cc)
+  losses.cc
+  trainer.cc)
 target_include_directories(hddnet_training PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_include_directories(hddnet_training SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_compile_options(hddnet_training PRIVATE ${HDDNET_WARNINGS})

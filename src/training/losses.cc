@@ -246,7 +246,10 @@ Tensor MsTripSingle(const Tensor& score_a, const Tensor& score_b_in_a, const Ten
   // Soft scores (eq. 5), detached: they weight windows, they are not minimised.
   auto ra = (pa * ToWindows(Crop(score_a, hc, wc), n)).sum(2).detach();
   auto rb = (pb * ToWindows(Crop(score_b_in_a, hc, wc), n)).sum(2).detach();
+  // Normalised by its mean over the image's windows: the weighting stays relative, so the
+  // term does not grow with the (free) scale of the score map.
   auto weight = 0.5 * (ra + rb) * take.to(ra.scalar_type());
+  weight = weight / (weight.sum(1, true) / torch::clamp(take.sum(1, true), 1).to(weight.scalar_type()) + 1e-12);
   auto da = Normalize(SoftDescriptorsFromWindows(pa, Crop(desc_a, hc / 4, wc / 4), hc, wc, n), 2);
   auto db = Normalize(SoftDescriptorsFromWindows(pb, Crop(desc_b_in_a, hc / 4, wc / 4), hc, wc, n), 2);
   auto dist = torch::sqrt(torch::clamp(2.0 - 2.0 * torch::matmul(da, db.transpose(1, 2)), 1e-6));

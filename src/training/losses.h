@@ -12,6 +12,8 @@
 
 #include <vector>
 
+#include "training/loss_options.h"
+
 namespace hddnet::training {
 
 // --- Geometry --------------------------------------------------------------
@@ -39,15 +41,6 @@ std::pair<torch::Tensor, torch::Tensor> WindowArgmax(const torch::Tensor& map, i
 
 // --- M-SIP (detector repeatability) -----------------------------------------
 
-struct MsipOptions {
-  std::vector<int> windows = {8, 16, 24, 32};  // paper
-  std::vector<double> lambdas = {64, 16, 4, 1};
-  int border = 16;                // Key.Net's border mask
-  bool weight_coordinates = true;  // alpha = 100 v softmax(soft scores) (Key.Net default)
-  static MsipOptions KeyNet();     // 5 windows [8..40], lambdas [256, 64, 16, 4, 1]
-  void Check() const;              // throws Error naming the bad option
-};
-
 // Loss of one window size (both directions averaged), as in Key.Net's code.
 torch::Tensor MsipLossSingle(const torch::Tensor& score_src, const torch::Tensor& score_dst,
                              const torch::Tensor& H_dst_to_src, const torch::Tensor& H_src_to_dst,
@@ -59,18 +52,6 @@ torch::Tensor MsipLoss(const torch::Tensor& score_src, const torch::Tensor& scor
 
 // --- MS-Trip (detector triplet loss on soft descriptors) ----------------------
 
-struct MsTripOptions {
-  std::vector<int> windows = {8, 16, 24, 32};  // multiples of 4 (descriptor stride)
-  std::vector<double> lambdas = {64, 16, 4, 1};
-  double margin = 1.0;
-  double temperature = 1.0;   // p = softmax(score / temperature) within a window (paper: 1)
-  int neighbour_radius = 1;   // windows within this Chebyshev distance are not negatives
-  bool anchor_swap = true;
-  int border = 16;
-  double min_visible = 0.5;   // a window takes part if this fraction of it is visible
-  void Check() const;
-};
-
 // Soft descriptors: for per-window weights `weights` (B x 1 x H x W, summing to 1 over each
 // window x window cell), sum_p w(p) d(p) with d(p) the bilinear interpolation of the
 // (per-cell normalised) descriptor map at p / 4. Exact, without upsampling the map.
@@ -81,7 +62,8 @@ torch::Tensor SoftDescriptors(const torch::Tensor& weights, const torch::Tensor&
 // Per window size j: windows of image A, their soft descriptors and those of the
 // corresponding region of B (B's maps warped into A's frame), triplet loss with the
 // hardest negative among non-neighbouring windows, weighted by the detached soft
-// score, summed over windows (paper eq. 6-7), averaged over the batch; then
+// score (relative to its mean over the image's windows, so that the term does not scale
+// with the score map), summed over windows (paper eq. 6-7), averaged over the batch; then
 // sum_j lambda_j L_Trip(s_j). The descriptor maps are detached: only the detector learns.
 torch::Tensor MsTripLoss(const torch::Tensor& score_a, const torch::Tensor& score_b,
                          const torch::Tensor& desc_a, const torch::Tensor& desc_b,
@@ -99,25 +81,12 @@ torch::Tensor HardNetLoss(const torch::Tensor& anchors, const torch::Tensor& pos
                           const torch::Tensor& allowed, const torch::Tensor& allowed_swap,
                           double margin = 1.0, bool anchor_swap = true);
 
-struct DetectionOptions {
-  int top_k = 20;     // per image (paper: K = 20)
-  int nms_size = 15;  // odd
-  int border = 16;
-};
 // Top-K NMS maxima of `score` (B x 1 x H x W) whose correspondence under H_a_to_b lies
 // inside the other image's border; images with fewer maxima are topped up with random
 // in-bounds points so every image gives K. Returns B x K x 2 (x, y), no gradient.
 torch::Tensor TopKDetections(const torch::Tensor& score, const torch::Tensor& H_a_to_b,
                              int64_t other_h, int64_t other_w, const DetectionOptions& options);
 
-struct HardNetOptions {
-  DetectionOptions detection;
-  double margin = 1.0;
-  bool anchor_swap = true;
-  double negative_radius = 12.0;  // pixels; same-image candidates this close to the true
-                                  // correspondence are not negatives (ASLFeat: 12)
-  void Check() const;
-};
 // The descriptor loss: anchors at the top-K detections of A (score_a, no gradient),
 // positives at their true correspondences in B, hardest negatives over the whole batch.
 torch::Tensor DescriptorLoss(const torch::Tensor& desc_a, const torch::Tensor& desc_b,

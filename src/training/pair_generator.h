@@ -90,6 +90,7 @@ struct PairSet {
   std::vector<uint8_t> illumination_only;
 
   size_t size() const { return dst_to_src.size(); }
+  bool empty() const { return dst_to_src.empty(); }
   void Add(const TrainingPair& pair, int image);
   // Views onto the stored crops (no copy).
   cv::Mat Src(size_t i) const;
