@@ -1,1 +1,1 @@
-# bench
+# Benchmarks are scripts over the installed commands (bench/*.sh); nothing to build here.

@@ -1,6 +1,6 @@
 # hddnet_colmap: the COLMAP-style command layer. Each command is one Run<Command>(argc, argv)
 # that declares its options, parses them and calls the library; no algorithm lives here.
-set(HDDNET_COMMAND_SOURCES main.cc option_manager.cc feature_extractor_command.cc)
+set(HDDNET_COMMAND_SOURCES main.cc option_manager.cc feature_extractor_command.cc model_commands.cc)
 # Commands contributed by other modules are compiled in when present.
 foreach(cmd generate_scene_command matcher_commands sfm_commands)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${cmd}.cc)

@@ -3,4 +3,6 @@
 namespace hddnet {
 int RunFeatureExtractor(int argc, char** argv);
 int RunGenerateScene(int argc, char** argv);
+int RunModelInfo(int argc, char** argv);
+int RunModelInit(int argc, char** argv);
 }  // namespace hddnet

@@ -19,6 +19,9 @@ const std::vector<Command>& Commands() {
   static const std::vector<Command> commands = {
       {"feature_extractor", hddnet::RunFeatureExtractor,
        "extract HDD-Net features from images into a COLMAP database"},
+      {"model_info", hddnet::RunModelInfo, "show and validate a model file"},
+      {"model_init", hddnet::RunModelInit,
+       "write a randomly initialised (untrained) model, for benchmarks and smoke tests"},
 #ifdef HDDNET_HAVE_GENERATE_SCENE_COMMAND
       {"generate_scene", hddnet::RunGenerateScene,
        "render a synthetic scene (images + ground-truth cameras) for demos and tests"},

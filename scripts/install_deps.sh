@@ -16,6 +16,6 @@ $SUDO apt-get install -y -qq --no-install-recommends \
   libboost-program-options-dev \
   libexif-dev \
   libgtest-dev \
-  gnuplot-nox \
+  gnuplot-nox bc time \
   > /dev/null
 echo "dependencies installed"

@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "nets/handcrafted_cpu.h"
 #include "nets/keynet.h"
 #include "nets/layers.h"
 #include "util/error.h"
@@ -189,20 +190,31 @@ HybridDescriptorImpl::HybridDescriptorImpl(const DescriptorConfig& config) : con
 }
 
 torch::Tensor HybridDescriptorImpl::HandcraftedFeatures(const torch::Tensor& x) {
+  if (x.device().is_cpu() && x.scalar_type() == torch::kFloat32 && !x.requires_grad())
+    return HandcraftedFeaturesCpu(x, filters_, config_);
+  return HandcraftedFeaturesGeneric(x);
+}
+
+torch::Tensor HybridDescriptorImpl::HandcraftedFeaturesGeneric(const torch::Tensor& x) {
   const int pad = config_.hc_kernel_size / 2;
   if (config_.variant == DescriptorVariant::kRelease) {
-    // One group at a time keeps the peak memory at 2 x pool_size maps, not 2 x 40.
+    // Two groups per convolution: few large ops, peak memory 4 x pool_size maps.
     const int p = config_.pool_size;
     const int groups = config_.num_orientations / p;
+    constexpr int kGroupsPerChunk = 2;
     std::vector<torch::Tensor> out;
-    for (int g = 0; g < groups; ++g) {
-      auto r = torch::conv2d(x, filters_.slice(0, 2 * p * g, 2 * p * (g + 1)), {}, 1, pad);
-      auto f = r.slice(1, 0, p);
-      auto o = r.slice(1, p, 2 * p);
+    for (int g0 = 0; g0 < groups; g0 += kGroupsPerChunk) {
+      const int ng = std::min(kGroupsPerChunk, groups - g0);
+      auto r = torch::conv2d(x, filters_.slice(0, 2 * p * g0, 2 * p * (g0 + ng)), {}, 1, pad);
+      // r: [main x p, orthogonal x p] per group.
+      r = r.view({r.size(0), ng, 2, p, r.size(2), r.size(3)});
+      auto f = r.select(2, 0), o = r.select(2, 1);  // B x ng x p x H x W
+      std::vector<torch::Tensor> types;
       for (const auto& t : {f, o * f, f * f, torch::relu(f), torch::relu(-f)})
-        out.push_back(std::get<0>(t.max(1, /*keepdim=*/true)));
+        types.push_back(t.amax(2));  // max over the group's rotations
+      out.push_back(torch::stack(types, 2).flatten(1, 2));  // [f, g*f, f^2, f+, f-] per group
     }
-    return torch::cat(out, 1);  // group-major: [f, g*f, f^2, f+, f-] per group
+    return torch::cat(out, 1);
   }
   // Paper: h_r, split into [h, h+, -h-], cyclic max over pool_size neighbouring
   // orientations centred on every pool_stride-th one.
@@ -223,7 +235,8 @@ torch::Tensor HybridDescriptorImpl::Level(const torch::Tensor& image, int level)
   auto x = PyramidLevel(image, level, config_.level_factor, config_.level_sigma);
   x = LocalNorm(x, config_.local_norm_size, config_.local_norm_clip);
   auto hc = torch::relu(hc_bn_->forward(HandcraftedFeatures(x)));
-  return trunk_->forward(torch::cat({x, hc}, 1));
+  // Channels-last convolutions are 1.1-2x faster on this CPU (oneDNN's blocked layout).
+  return trunk_->forward(torch::cat({x, hc}, 1).contiguous(torch::MemoryFormat::ChannelsLast));
 }
 
 torch::Tensor HybridDescriptorImpl::forward(const torch::Tensor& image) {

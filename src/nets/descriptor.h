@@ -24,6 +24,9 @@ class HybridDescriptorImpl : public torch::nn::Module {
   // The hand-crafted block on an already locally normalised level image, before its
   // batch-norm: B x NumHandcraftedChannels() x H x W, orientation-pooled.
   torch::Tensor HandcraftedFeatures(const torch::Tensor& normalized_image);
+  // The same with tensor ops (any device, autograd-capable); HandcraftedFeatures uses a
+  // fused CPU kernel where it can (nets/handcrafted_cpu.h).
+  torch::Tensor HandcraftedFeaturesGeneric(const torch::Tensor& normalized_image);
 
   const DescriptorConfig& config() const { return config_; }
 

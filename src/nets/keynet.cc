@@ -15,10 +15,13 @@ torch::Tensor LocalNorm(const torch::Tensor& x, int k, double clip) {
   F::PadFuncOptions::mode_t mode = torch::kReplicate;
   if (reflect) mode = torch::kReflect;
   auto xp = F::pad(x, F::PadFuncOptions({pad, pad, pad, pad}).mode(mode));
-  // Separable box filter: O(2k) per pixel instead of O(k^2).
+  // Box filter by cumulative sums: O(1) per pixel whatever k (avg_pool2d with a 65-wide
+  // window was the detector's slowest op).
   auto box = [&](const torch::Tensor& t) {
-    auto r = F::avg_pool2d(t, F::AvgPool2dFuncOptions({k, 1}).stride(1));
-    return F::avg_pool2d(r, F::AvgPool2dFuncOptions({1, k}).stride(1));
+    auto c = torch::nn::functional::pad(t.cumsum(2), F::PadFuncOptions({0, 0, 1, 0}));
+    auto r = c.slice(2, k) - c.slice(2, 0, c.size(2) - k);
+    c = torch::nn::functional::pad(r.cumsum(3), F::PadFuncOptions({1, 0, 0, 0}));
+    return (c.slice(3, k) - c.slice(3, 0, c.size(3) - k)) / static_cast<double>(k * k);
   };
   auto mean = box(xp);
   auto mean2 = box(xp * xp);

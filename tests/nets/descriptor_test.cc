@@ -125,6 +125,18 @@ TEST(HandcraftedBlock, SmallRotationsChangeFeaturesSmoothly) {
   }
 }
 
+TEST(HandcraftedBlock, FusedCpuKernelEqualsTensorOps) {
+  torch::NoGradGuard g;
+  for (const auto& cfg : {DescriptorConfig::Release(), DescriptorConfig::Paper()}) {
+    HybridDescriptor net(cfg);
+    auto x = LocalNorm(torch::cat({testing::SmoothNoise(37, 53, 11), testing::SmoothNoise(37, 53, 12)}), 31, 6.0);
+    auto fused = net->HandcraftedFeatures(x);
+    auto generic = net->HandcraftedFeaturesGeneric(x);
+    ASSERT_EQ(fused.sizes(), generic.sizes());
+    EXPECT_LT((fused - generic).abs().max().item<float>(), 1e-5) << DescriptorVariantName(cfg.variant);
+  }
+}
+
 TEST(HybridDescriptor, OutputShapeForBothVariants) {
   torch::NoGradGuard g;
   for (const auto& cfg : {DescriptorConfig::Release(), DescriptorConfig::Paper()}) {

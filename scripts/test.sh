@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Builds (Release) and runs the whole test suite. Needs the dependencies of
+# scripts/install_deps.sh. Usage: scripts/test.sh [build-dir]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BUILD_DIR="${1:-build}"
+cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release -DHDDNET_TEST_MODULES=""
+cmake --build "$BUILD_DIR" -j"$(nproc)"
+ctest --test-dir "$BUILD_DIR" --output-on-failure -j2 --timeout 900

@@ -1,0 +1,18 @@
+#pragma once
+// A fused CPU kernel for the descriptor's hand-crafted block: the oriented filter bank,
+// the per-orientation responses and the orientation pooling in one pass over each row,
+// without the ~200 full-resolution temporaries the tensor version creates. Same results
+// as HybridDescriptorImpl::HandcraftedFeaturesGeneric (tested); no autograd (the block
+// has no parameters and its input, the image, needs no gradient).
+#include <torch/torch.h>
+
+#include "nets/model_config.h"
+
+namespace hddnet::nets {
+
+// x: B x 1 x H x W float CPU; filters: as registered by HybridDescriptor (release:
+// [main x pool_size, orthogonal x pool_size] per group; paper: one per orientation).
+torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x, const torch::Tensor& filters,
+                                     const DescriptorConfig& config);
+
+}  // namespace hddnet::nets
