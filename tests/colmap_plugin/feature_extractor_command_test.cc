@@ -1,0 +1,83 @@
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <filesystem>
+#include <opencv2/imgcodecs.hpp>
+
+#include "synth/texture.h"
+#include "testing/blob_model.h"
+#include "util/misc.h"
+
+namespace hddnet {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Result {
+  int code;
+  std::string out;
+};
+
+Result RunHc(const std::string& args) {
+  const std::string log = HDDNET_TEST_TMP_DIR "/colmap_plugin_cmd.log";
+  const int status = std::system((std::string(HDDNET_COLMAP_EXE) + " " + args + " > " + log + " 2>&1").c_str());
+  return {WEXITSTATUS(status), ReadFileToString(log)};
+}
+
+TEST(HddnetColmapCommand, HelpListsCommandsAndOptionsWithDefaults) {
+  const auto help = RunHc("help");
+  EXPECT_EQ(help.code, 0);
+  EXPECT_NE(help.out.find("feature_extractor"), std::string::npos);
+  const auto fe = RunHc("feature_extractor -h");
+  EXPECT_EQ(fe.code, 0);
+  for (const char* opt : {"--database_path", "--image_path", "--image_list_path",
+                          "--ImageReader.camera_model arg (=SIMPLE_RADIAL)",
+                          "--ImageReader.single_camera arg (=0)",
+                          "--HDDNetExtraction.max_num_features arg (=2048)",
+                          "--HDDNetExtraction.max_image_size arg (=1600)",
+                          "--HDDNetExtraction.model_path", "--HDDNetExtraction.num_threads arg (=-1)",
+                          "--HDDNetExtraction.nms_size arg (=15)", "--overwrite arg (=0)"})
+    EXPECT_NE(fe.out.find(opt), std::string::npos) << opt;
+  EXPECT_EQ(RunHc("no_such_command").code, 2);
+  EXPECT_NE(RunHc("feature_extractor --bogus 1").out.find("bogus"), std::string::npos);
+}
+
+TEST(HddnetColmapCommand, ExitStatusReflectsTheRun) {
+  const fs::path root = fs::path(HDDNET_TEST_TMP_DIR) / "colmap_plugin";
+  fs::remove_all(root);
+  fs::create_directories(root / "images");
+  for (int i = 0; i < 2; ++i)
+    cv::imwrite((root / "images" / ("i" + std::to_string(i) + ".png")).string(),
+                synth::MakeTexture(96, 80, 50 + i));
+  const std::string model = (root / "blob.hddnet").string();
+  testing::WriteBlobDetectorModel(model);
+  const std::string common = " --database_path " + (root / "db.db").string() +
+                             " --HDDNetExtraction.model_path " + model +
+                             " --HDDNetExtraction.allow_untrained_model 1"
+                             " --HDDNetExtraction.num_levels_down 1";
+  // Missing folder: non-zero, named, no database created.
+  auto r = RunHc("feature_extractor --image_path " + (root / "nope").string() + common);
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find((root / "nope").string()), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(root / "db.db"));
+  // Untrained model without the flag: refused.
+  r = RunHc("feature_extractor --image_path " + (root / "images").string() + " --database_path " +
+          (root / "db.db").string() + " --HDDNetExtraction.model_path " + model);
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("untrained"), std::string::npos) << r.out;
+  // A good run, then a resumed one: both 0.
+  r = RunHc("feature_extractor --image_path " + (root / "images").string() + common);
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("[2/2]"), std::string::npos) << r.out;
+  r = RunHc("feature_extractor --image_path " + (root / "images").string() + common);
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("2 already done"), std::string::npos) << r.out;
+  // One bad image: the others are written, the exit status says the run is incomplete.
+  WriteFileAtomic((root / "images" / "bad.png").string(), "garbage");
+  r = RunHc("feature_extractor --image_path " + (root / "images").string() + common);
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("bad.png"), std::string::npos) << r.out;
+}
+
+}  // namespace
+}  // namespace hddnet
