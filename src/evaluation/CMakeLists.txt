@@ -28,4 +28,6 @@ if(HDDNET_EVALUATION_WITH_HDDNET)
   target_compile_definitions(hddnet_evaluation PRIVATE HDDNET_EVALUATION_WITH_HDDNET)
   target_link_libraries(hddnet_evaluation PUBLIC hddnet_features)
 endif()
+# tests/evaluation builds the hddnet method's test only when the method is built.
+set_property(GLOBAL PROPERTY HDDNET_EVALUATION_WITH_HDDNET ${HDDNET_EVALUATION_WITH_HDDNET})
 message(STATUS "hddnet_evaluation: hddnet method ${HDDNET_EVALUATION_WITH_HDDNET}")

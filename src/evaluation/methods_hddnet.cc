@@ -16,7 +16,12 @@ class HDDNetMethod : public LocalFeatureMethod {
  public:
   explicit HDDNetMethod(const HDDNetMethodOptions& options) : options_(options) {
     // Fail early (bad path, untrained model refused) rather than at the first image.
-    Get(1);
+    try {
+      Get(1);
+    } catch (const Error& e) {
+      throw Error(Msg("method hddnet: ", e.what(),
+                      " (hddnet_eval options: --model_path, --allow_untrained_model)"));
+    }
   }
 
   // An untrained model's numbers must never pass for HDD-Net's: label them.

@@ -1,0 +1,87 @@
+// The `hddnet` evaluation method over the library's FeatureExtractor, with the
+// test blob-detector model (random descriptor: NOT a trained model).
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <opencv2/imgcodecs.hpp>
+
+#include "evaluation/methods.h"
+#include "testing/blob_model.h"
+#include "util/error.h"
+
+namespace hddnet {
+namespace {
+
+namespace fs = std::filesystem;
+const std::string kTmp = HDDNET_TEST_TMP_DIR "/methods_hddnet";
+
+std::string ModelPath() {
+  static const std::string path = [] {
+    fs::create_directories(kTmp);
+    const std::string p = kTmp + "/blob.hddnet";
+    testing::WriteBlobDetectorModel(p);
+    return p;
+  }();
+  return path;
+}
+
+// Dark 128x96 image with bright blobs centred on OpenCV pixels.
+std::string BlobImage() {
+  cv::Mat img(96, 128, CV_8UC1, cv::Scalar(20));
+  const cv::Point blobs[] = {{40, 30}, {90, 60}, {30, 70}};
+  for (int y = 0; y < img.rows; ++y)
+    for (int x = 0; x < img.cols; ++x)
+      for (const auto& b : blobs) {
+        const double d2 = (x - b.x) * (x - b.x) + (y - b.y) * (y - b.y);
+        img.at<uint8_t>(y, x) = cv::saturate_cast<uint8_t>(img.at<uint8_t>(y, x) +
+                                                           200 * std::exp(-d2 / (2 * 9.0)));
+      }
+  const std::string path = kTmp + "/blobs.png";
+  cv::imwrite(path, img);
+  return path;
+}
+
+TEST(HDDNetMethod, RefusesAnUntrainedModelUnlessAllowed) {
+  ASSERT_TRUE(HaveHDDNetMethod());
+  HDDNetMethodOptions options;
+  options.model_path = ModelPath();
+  try {
+    CreateHDDNetMethod(options);
+    FAIL() << "expected an Error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--allow_untrained_model"), std::string::npos) << e.what();
+  }
+}
+
+TEST(HDDNetMethod, ExtractsLabelledFeaturesInColmapConvention) {
+  fs::create_directories(kTmp);
+  HDDNetMethodOptions options;
+  options.model_path = ModelPath();
+  options.allow_untrained_model = true;
+  options.num_threads = 2;
+  auto method = CreateHDDNetMethod(options);
+  EXPECT_EQ(method->name(), "hddnet-UNTRAINED");  // never passes for HDD-Net's numbers
+  EXPECT_NE(method->description().find("UNTRAINED"), std::string::npos);
+
+  const std::string image = BlobImage();
+  FeatureKeypoints k;
+  FeatureDescriptors d;
+  method->Extract(image, 50, &k, &d);
+  ASSERT_FALSE(k.empty());
+  EXPECT_LE(k.size(), 50u);
+  EXPECT_EQ(static_cast<size_t>(d.rows()), k.size());
+  for (Eigen::Index r = 0; r < d.rows(); ++r) EXPECT_NEAR(d.row(r).norm(), 1.0, 1e-4);
+  for (size_t i = 1; i < k.size(); ++i) EXPECT_GE(k[i - 1].score, k[i].score);
+  // The strongest keypoints sit on the blobs, +0.5 for COLMAP's convention.
+  double best = 1e9;
+  for (const auto& kp : k) best = std::min(best, std::hypot(kp.x - 40.5, kp.y - 30.5));
+  EXPECT_LT(best, 1.0);
+
+  // Another budget gets its own extractor: at most 2 keypoints.
+  method->Extract(image, 2, &k, &d);
+  EXPECT_LE(k.size(), 2u);
+  EXPECT_FALSE(k.empty());
+}
+
+}  // namespace
+}  // namespace hddnet
