@@ -180,6 +180,19 @@ TEST(HomographyEval, ColmapConventionIsConvertedBeforeTheHomography) {
   EXPECT_DOUBLE_EQ(m.mma[1], 1.0);
 }
 
+// D2-Net counts a match correct at distance <= t: exactly 3 px is correct at 3 px.
+TEST(HomographyEval, ThresholdsAreInclusive) {
+  std::vector<Eigen::Vector2d> grid;  // integer positions: every distance is exact
+  for (int i = 0; i < 20; ++i) grid.emplace_back(10 + 10 * (i % 5), 10 + 10 * (i / 5));
+  ImageFeatures f1 = Sized(100, 100), f2 = Sized(100, 100);
+  GroundTruthPair(Eigen::Matrix3d::Identity(), grid, Eigen::Vector2d(3, 0), &f1, &f2, 17);
+  HomographyEvalOptions options;
+  options.thresholds = {2.5, 3, 3.5};
+  const PairMetrics m = EvaluatePair(Eigen::Matrix3d::Identity(), f1, f2, 20, options);
+  EXPECT_EQ(m.num_correct, (std::vector<int>{0, 20, 20}));
+  EXPECT_EQ(m.num_repeated, 20);  // repeatability threshold 3 px, inclusive too
+}
+
 TEST(HomographyEval, TopNByScoreAndPaperMmaOverTheBudget) {
   const Eigen::Matrix3d H = testing::MildHomography(320, 240, 3, 1.0, 0);
   ImageFeatures f1 = Sized(320, 240), f2 = Sized(320, 240);
