@@ -144,22 +144,30 @@ void MsipOptions::Check() const {
   HDDNET_CHECK(border >= 0, "loss.border must be >= 0");
 }
 
-Tensor MsipLossSingle(const Tensor& score_src, const Tensor& score_dst, const Tensor& H_dst_to_src,
-                      const Tensor& H_src_to_dst, int n, const MsipOptions& o) {
+namespace {
+
+// What every window size of M-SIP shares: the border mask, the visibility masks and the
+// other image's map warped into each frame (targets, without gradient; Key.Net).
+struct MsipWarps {
+  Tensor vis_src, vis_dst, src_in_dst, dst_in_src;
+};
+
+MsipWarps ComputeMsipWarps(const Tensor& score_src, const Tensor& score_dst,
+                           const Tensor& H_dst_to_src, const Tensor& H_src_to_dst, int border) {
+  torch::NoGradGuard no_grad;
   const int64_t b = score_src.size(0), h = score_src.size(2), w = score_src.size(3);
-  const auto opt = score_src.options().requires_grad(false);
-  auto mask = BorderMask(b, h, w, o.border, opt);
-  // Targets: the other image's map in this frame, without gradient (Key.Net).
-  Tensor src_in_dst, dst_in_src, vis_src, vis_dst;
-  {
-    torch::NoGradGuard no_grad;
-    src_in_dst = WarpMap(score_src.detach() * mask, H_dst_to_src, h, w);
-    dst_in_src = WarpMap(score_dst.detach() * mask, H_src_to_dst, h, w);
-    vis_src = WarpMap(mask, H_src_to_dst, h, w) * mask;  // src pixels visible in dst
-    vis_dst = WarpMap(mask, H_dst_to_src, h, w) * mask;
-    src_in_dst = src_in_dst * vis_dst;
-    dst_in_src = dst_in_src * vis_src;
-  }
+  auto mask = BorderMask(b, h, w, border, score_src.options().requires_grad(false));
+  MsipWarps m;
+  m.vis_src = WarpMap(mask, H_src_to_dst, h, w) * mask;  // src pixels visible in dst
+  m.vis_dst = WarpMap(mask, H_dst_to_src, h, w) * mask;
+  m.src_in_dst = WarpMap(score_src.detach() * mask, H_dst_to_src, h, w) * m.vis_dst;
+  m.dst_in_src = WarpMap(score_dst.detach() * mask, H_src_to_dst, h, w) * m.vis_src;
+  return m;
+}
+
+Tensor MsipWindow(const Tensor& score_src, const Tensor& score_dst, const MsipWarps& m, int n,
+                  const MsipOptions& o) {
+  const int64_t h = score_src.size(2), w = score_src.size(3);
   const int64_t hc = h - h % n, wc = w - w % n;
   auto one_side = [&](const Tensor& score, const Tensor& vis, const Tensor& target) {
     auto s = Crop(score * vis, hc, wc);
@@ -172,18 +180,27 @@ Tensor MsipLossSingle(const Tensor& score_src, const Tensor& score_dst, const Te
     auto d = ((prop.coords - label) / static_cast<double>(n)).pow(2).sum(2);
     return (1000.0 * alpha.detach() * d).mean();
   };
-  return 0.5 * (one_side(score_src, vis_src, dst_in_src) + one_side(score_dst, vis_dst, src_in_dst));
+  return 0.5 * (one_side(score_src, m.vis_src, m.dst_in_src) +
+                one_side(score_dst, m.vis_dst, m.src_in_dst));
+}
+
+}  // namespace
+
+Tensor MsipLossSingle(const Tensor& score_src, const Tensor& score_dst, const Tensor& H_dst_to_src,
+                      const Tensor& H_src_to_dst, int n, const MsipOptions& o) {
+  const MsipWarps m = ComputeMsipWarps(score_src, score_dst, H_dst_to_src, H_src_to_dst, o.border);
+  return MsipWindow(score_src, score_dst, m, n, o);
 }
 
 Tensor MsipLoss(const Tensor& score_src, const Tensor& score_dst, const Tensor& H_dst_to_src,
                 const Tensor& H_src_to_dst, const MsipOptions& o) {
   o.Check();
+  const MsipWarps m = ComputeMsipWarps(score_src, score_dst, H_dst_to_src, H_src_to_dst, o.border);
   Tensor total = torch::zeros({}, score_src.options());
   const int64_t side = std::min(score_src.size(2), score_src.size(3));
   for (size_t i = 0; i < o.windows.size(); ++i) {
     if (o.windows[i] > side || o.lambdas[i] == 0) continue;
-    total = total + o.lambdas[i] * MsipLossSingle(score_src, score_dst, H_dst_to_src, H_src_to_dst,
-                                                  o.windows[i], o);
+    total = total + o.lambdas[i] * MsipWindow(score_src, score_dst, m, o.windows[i], o);
   }
   return total;
 }

@@ -253,8 +253,9 @@ Tensor Inside(const Tensor& p, const Tensor& h, int64_t size) {
 }
 
 // Validation of `model` (eval mode, no gradient) on the first max_pairs pairs.
+// Without descriptors (a detector-only run) only the repeatability is measured.
 ValidationRecord Validate(nets::HDDNet& model, const PairSet& pairs, const TrainerOptions& o,
-                          const torch::Device& device) {
+                          const torch::Device& device, bool with_descriptors) {
   torch::NoGradGuard no_grad;
   model->eval();
   ValidationRecord r;
@@ -274,7 +275,8 @@ ValidationRecord Validate(nets::HDDNet& model, const PairSet& pairs, const Train
     auto x = (u8.to(torch::kFloat32) / 255.0).to(device);
     if (o.channels_last) x = x.contiguous(torch::MemoryFormat::ChannelsLast);
     auto score = model->detector->forward(x).to(torch::kCPU).contiguous();
-    auto desc = model->descriptor->forward(x).to(torch::kCPU).contiguous();
+    Tensor desc;
+    if (with_descriptors) desc = model->descriptor->forward(x).to(torch::kCPU).contiguous();
     auto hab = HomographyTensor(h_a2b);
     for (int64_t i = 0; i < m; ++i) {
       auto [pa, sa] = Detect(score.slice(0, i, i + 1), o.val_nms_size, o.val_border, o.val_num_keypoints);
@@ -284,6 +286,19 @@ ValidationRecord Validate(nets::HDDNet& model, const PairSet& pairs, const Train
       if (pa.size(0) == 0 || pb.size(0) == 0) continue;
       auto h = hab[i];
       auto h_inv = torch::inverse(h.to(torch::kFloat64)).to(torch::kFloat32);
+      // Repeatability: one-to-one (mutually nearest) keypoint pairs within 3 px among the
+      // keypoints that land inside the other crop.
+      auto ca = torch::nonzero(Inside(pa, h, s)).view(-1);
+      auto cb = torch::nonzero(Inside(pb, h_inv, s)).view(-1);
+      if (ca.size(0) > 0 && cb.size(0) > 0) {
+        auto dist = ProjectedDistances(pa.index_select(0, ca), h, pb.index_select(0, cb));
+        auto [d12, j12] = dist.min(1);
+        auto j21 = dist.argmin(0);
+        auto one_to_one = j21.index_select(0, j12) == torch::arange(ca.size(0));
+        const double repeated = (one_to_one & (d12 <= 3.0)).sum().item<double>();
+        r.repeatability += repeated / std::min(ca.size(0), cb.size(0));
+      }
+      if (!with_descriptors) continue;
       // Mutual nearest neighbours on descriptors.
       auto da = nets::SampleDescriptors(desc.slice(0, i, i + 1), pa.unsqueeze(0)).squeeze(0);
       auto db = nets::SampleDescriptors(desc.slice(0, m + i, m + i + 1), pb.unsqueeze(0)).squeeze(0);
@@ -299,18 +314,6 @@ ValidationRecord Validate(nets::HDDNet& model, const PairSet& pairs, const Train
         r.mma1 += (err <= 1.0).sum().item<double>() / matches;
         r.mma3 += (err <= 3.0).sum().item<double>() / matches;
         r.mma5 += (err <= 5.0).sum().item<double>() / matches;
-      }
-      // Repeatability: one-to-one (mutually nearest) keypoint pairs within 3 px among the
-      // keypoints that land inside the other crop.
-      auto ca = torch::nonzero(Inside(pa, h, s)).view(-1);
-      auto cb = torch::nonzero(Inside(pb, h_inv, s)).view(-1);
-      if (ca.size(0) > 0 && cb.size(0) > 0) {
-        auto dist = ProjectedDistances(pa.index_select(0, ca), h, pb.index_select(0, cb));
-        auto [d12, j12] = dist.min(1);
-        auto j21 = dist.argmin(0);
-        auto one_to_one = j21.index_select(0, j12) == torch::arange(ca.size(0));
-        const double repeated = (one_to_one & (d12 <= 3.0)).sum().item<double>();
-        r.repeatability += repeated / std::min(ca.size(0), cb.size(0));
       }
     }
   }
@@ -782,7 +785,7 @@ struct Trainer::Impl {
   }
 
   ValidationRecord RunValidation(TrainingSummary* summary, double elapsed) {
-    ValidationRecord r = Validate(model, data.validation, o, device);
+    ValidationRecord r = Validate(model, data.validation, o, device, o.SelectedMetric() != "repeatability");
     r.step = step;
     const std::string metric = o.SelectedMetric();
     const double value = MetricOf(r, metric);
@@ -975,7 +978,7 @@ ValidationRecord ValidateModelFile(const std::string& model_path, const PairSet&
                                    const TrainerOptions& options) {
   nets::HDDNet model = nets::LoadModelFile(model_path);
   torch::set_num_threads(options.num_threads);
-  return Validate(model, pairs, options, torch::Device(torch::kCPU));
+  return Validate(model, pairs, options, torch::Device(torch::kCPU), /*with_descriptors=*/true);
 }
 
 }  // namespace hddnet::training

@@ -10,3 +10,6 @@ if(TARGET hddnet_features)
     target_compile_definitions(training_trainer_test PRIVATE HDDNET_TRAINING_TEST_WITH_EXTRACTOR)
   endif()
 endif()
+# The shipped configs must parse and pass Check().
+target_compile_definitions(training_trainer_test PRIVATE
+  HDDNET_TRAIN_CONFIG_DIR="${PROJECT_SOURCE_DIR}/train/configs")

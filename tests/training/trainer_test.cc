@@ -149,6 +149,29 @@ TEST(Trainer, CommandLineLayersConfigFileAndOverrides) {
   EXPECT_TRUE(ParseTrainCommandLine({"--help"}).help);
 }
 
+TEST(Trainer, ShippedConfigsParseAndCheck) {
+  int n = 0;
+  for (const auto& e : fs::directory_iterator(HDDNET_TRAIN_CONFIG_DIR)) {
+    if (e.path().extension() != ".toml") continue;
+    const TrainCommandLine cl = ParseTrainCommandLine(
+        {"--config", e.path().string(), "--data_dir", "/imgs", "--output_dir", "/out"});
+    EXPECT_NO_THROW(cl.options.Check()) << e.path();
+    ++n;
+  }
+  EXPECT_GE(n, 5);
+  // The ablation configs differ only in the detector's loss weights.
+  auto text = [](const std::string& name) {
+    TrainerOptions o = ParseTrainCommandLine({"--config", std::string(HDDNET_TRAIN_CONFIG_DIR) + "/" + name,
+                                              "--data_dir", "/imgs", "--output_dir", "/out"})
+                           .options;
+    o.msip_weight = o.mstrip_weight = 0;
+    o.name.clear();
+    return o.ToText();
+  };
+  EXPECT_EQ(text("ablation_msip_only.toml"), text("ablation_both.toml"));
+  EXPECT_EQ(text("ablation_mstrip_only.toml"), text("ablation_both.toml"));
+}
+
 TEST(Trainer, EmptyImageFolderIsAClearError) {
   const std::string empty = TmpDir("empty_images");
   TrainerOptions o = TinyOptions(empty, TmpDir("empty_out"));
