@@ -4,6 +4,7 @@ add_library(hddnet_nets STATIC
   keynet.cc
   descriptor.cc
   handcrafted_cpu.cc
+  detector_cpu.cc
   hddnet.cc
   model_file.cc)
 target_link_libraries(hddnet_nets PUBLIC hddnet_util ${TORCH_LIBRARIES})

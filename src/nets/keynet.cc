@@ -2,13 +2,27 @@
 
 #include <cmath>
 
+#include "nets/detector_cpu.h"
 #include "nets/layers.h"
 
 namespace hddnet::nets {
 
 namespace F = torch::nn::functional;
 
+namespace {
+// The image side needs no gradient: fused CPU kernels there (detector_cpu.h).
+bool UseCpuKernel(const torch::Tensor& x) {
+  return x.device().is_cpu() && x.scalar_type() == torch::kFloat32 && !x.requires_grad() &&
+         x.size(1) == 1;
+}
+}  // namespace
+
 torch::Tensor LocalNorm(const torch::Tensor& x, int k, double clip) {
+  if (UseCpuKernel(x)) return LocalNormCpu(x, k, clip);
+  return LocalNormGeneric(x, k, clip);
+}
+
+torch::Tensor LocalNormGeneric(const torch::Tensor& x, int k, double clip) {
   const int pad = k / 2;
   // Reflect padding needs more pixels than the pad; tiny inputs fall back to replicate.
   const bool reflect = x.size(2) > pad && x.size(3) > pad;
@@ -41,6 +55,7 @@ torch::Tensor PyramidLevel(const torch::Tensor& x, int level, double factor, dou
 
 torch::Tensor SobelFeatures(const torch::Tensor& x, const torch::Tensor& kx,
                             const torch::Tensor& ky) {
+  if (UseCpuKernel(x)) return SobelFeaturesCpu(x);
   auto dx = torch::conv2d(x, kx, {}, 1, 1);
   auto dy = torch::conv2d(x, ky, {}, 1, 1);
   auto dxx = torch::conv2d(dx, kx, {}, 1, 1);
@@ -92,6 +107,8 @@ torch::Tensor KeyNetImpl::forward(const torch::Tensor& image) {
     levels.push_back(ResizeBilinear(f, h, w));
   }
   auto y = final_bn_->forward(torch::cat(levels, 1));
+  if (!torch::GradMode::is_enabled() && y.device().is_cpu() && y.scalar_type() == torch::kFloat32)
+    return torch::relu(Conv2dSingleOutputCpu(y, last_conv_->weight, last_conv_->bias));
   return torch::relu(last_conv_->forward(y));
 }
 

@@ -32,6 +32,9 @@ torch::Tensor SobelFeatures(const torch::Tensor& x, const torch::Tensor& sobel_x
 // (x - mean) / (1 + std) over a k x k window with reflect padding; clip > 0 clamps
 // to [-clip, clip]. k must be odd.
 torch::Tensor LocalNorm(const torch::Tensor& x, int k, double clip);
+// The same with tensor ops (any device, autograd); LocalNorm and SobelFeatures use the
+// fused kernels of detector_cpu.h on CPU inputs that need no gradient.
+torch::Tensor LocalNormGeneric(const torch::Tensor& x, int k, double clip);
 
 // Level l of an internal pyramid: normalised Gaussian (sigma) on the full-resolution
 // input, then bilinear resize (align_corners) to floor(H / factor^l).

@@ -41,6 +41,29 @@ TEST(KeyNet, SobelChannelsOnARamp) {
   EXPECT_FLOAT_EQ(f[0][3][10][10].item<float>(), 0.f);   // dy
 }
 
+TEST(KeyNet, FusedCpuKernelsEqualTensorOps) {
+  auto img = torch::cat({testing::SmoothNoise(45, 70, 4), testing::SmoothNoise(45, 70, 5)});
+  for (auto [k, clip] : {std::pair{65, 0.0}, std::pair{31, 6.0}, std::pair{5, 0.0}}) {
+    auto a = LocalNorm(img, k, clip);  // fused (no grad needed)
+    auto b = LocalNormGeneric(img, k, clip);
+    EXPECT_LT((a - b).abs().max().item<float>(), 1e-4) << k;
+  }
+  auto tiny = testing::SmoothNoise(20, 24, 6);  // smaller than the pad: replicate
+  EXPECT_LT((LocalNorm(tiny, 65, 0) - LocalNormGeneric(tiny, 65, 0)).abs().max().item<float>(), 1e-4);
+  const auto kx = torch::tensor({-1.f, 0.f, 1.f, -2.f, 0.f, 2.f, -1.f, 0.f, 1.f}).view({1, 1, 3, 3});
+  const auto ky = kx.transpose(2, 3).contiguous();
+  auto fused = SobelFeatures(img, kx, ky);
+  auto generic = SobelFeatures(img.clone().requires_grad_(true), kx, ky).detach();
+  EXPECT_LT((fused - generic).abs().max().item<float>(), 1e-4);
+  // The detector with and without grad mode (fused last conv) agrees.
+  KeyNet net(DetectorConfig{});
+  net->eval();
+  auto with_grad = net->forward(img).detach();
+  torch::NoGradGuard g;
+  auto without = net->forward(img);
+  EXPECT_LT((with_grad - without).abs().max().item<float>(), 1e-4 * (1 + with_grad.abs().max().item<float>()));
+}
+
 TEST(KeyNet, GradientsReachEveryParameter) {
   KeyNet net(DetectorConfig{});
   net->train();

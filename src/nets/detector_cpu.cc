@@ -1,0 +1,158 @@
+#include "nets/detector_cpu.h"
+
+#include <ATen/Parallel.h>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+namespace hddnet::nets {
+
+namespace {
+
+int64_t Reflect(int64_t i, int64_t n) {
+  // Reflect without repeating the edge (PyTorch's "reflect"), n >= 2.
+  while (i < 0 || i >= n) i = i < 0 ? -i : 2 * (n - 1) - i;
+  return i;
+}
+
+}  // namespace
+
+torch::Tensor LocalNormCpu(const torch::Tensor& x_in, int k, double clip) {
+  const auto x = x_in.contiguous();
+  const int64_t b = x.size(0), h = x.size(2), w = x.size(3);
+  const int pad = k / 2;
+  const bool reflect = h > pad && w > pad;
+  auto idx = [&](int64_t i, int64_t n) {
+    return reflect ? Reflect(i, n) : std::clamp<int64_t>(i, 0, n - 1);
+  };
+  auto out = torch::empty_like(x);
+  const int64_t ph = h + 2 * pad, pw = w + 2 * pad;
+  for (int64_t bi = 0; bi < b; ++bi) {
+    const float* src = x.data_ptr<float>() + bi * h * w;
+    float* dst = out.data_ptr<float>() + bi * h * w;
+    // Integral images (double) of the padded image and its square.
+    std::vector<double> s((ph + 1) * (pw + 1), 0.0), s2((ph + 1) * (pw + 1), 0.0);
+    for (int64_t y = 0; y < ph; ++y) {
+      const float* row = src + idx(y - pad, h) * w;
+      double acc = 0, acc2 = 0;
+      for (int64_t xx = 0; xx < pw; ++xx) {
+        const double v = row[idx(xx - pad, w)];
+        acc += v;
+        acc2 += v * v;
+        s[(y + 1) * (pw + 1) + xx + 1] = s[y * (pw + 1) + xx + 1] + acc;
+        s2[(y + 1) * (pw + 1) + xx + 1] = s2[y * (pw + 1) + xx + 1] + acc2;
+      }
+    }
+    const double inv = 1.0 / (static_cast<double>(k) * k);
+    at::parallel_for(0, h, 16, [&](int64_t y0, int64_t y1) {
+      for (int64_t y = y0; y < y1; ++y) {
+        const double* a = &s[y * (pw + 1)];
+        const double* c = &s[(y + k) * (pw + 1)];
+        const double* a2 = &s2[y * (pw + 1)];
+        const double* c2 = &s2[(y + k) * (pw + 1)];
+        for (int64_t xx = 0; xx < w; ++xx) {
+          const double mean = (c[xx + k] - c[xx] - a[xx + k] + a[xx]) * inv;
+          const double mean2 = (c2[xx + k] - c2[xx] - a2[xx + k] + a2[xx]) * inv;
+          const double sd = std::sqrt(std::abs(mean2 - mean * mean)) + 1e-10;
+          double v = (src[y * w + xx] - mean) / (1.0 + sd);
+          if (clip > 0) v = std::clamp(v, -clip, clip);
+          dst[y * w + xx] = static_cast<float>(v);
+        }
+      }
+    });
+  }
+  return out;
+}
+
+namespace {
+
+// Unnormalised 3x3 Sobel, zero padding: gx = [-1 0 1; -2 0 2; -1 0 1], gy = gx^T.
+inline float At(const float* m, int64_t h, int64_t w, int64_t y, int64_t x) {
+  return (y < 0 || y >= h || x < 0 || x >= w) ? 0.f : m[y * w + x];
+}
+inline float SobelX(const float* m, int64_t h, int64_t w, int64_t y, int64_t x) {
+  return -At(m, h, w, y - 1, x - 1) + At(m, h, w, y - 1, x + 1) - 2 * At(m, h, w, y, x - 1) +
+         2 * At(m, h, w, y, x + 1) - At(m, h, w, y + 1, x - 1) + At(m, h, w, y + 1, x + 1);
+}
+inline float SobelY(const float* m, int64_t h, int64_t w, int64_t y, int64_t x) {
+  return -At(m, h, w, y - 1, x - 1) - 2 * At(m, h, w, y - 1, x) - At(m, h, w, y - 1, x + 1) +
+         At(m, h, w, y + 1, x - 1) + 2 * At(m, h, w, y + 1, x) + At(m, h, w, y + 1, x + 1);
+}
+
+}  // namespace
+
+torch::Tensor SobelFeaturesCpu(const torch::Tensor& x_in) {
+  const auto x = x_in.contiguous();
+  const int64_t b = x.size(0), h = x.size(2), w = x.size(3), n = h * w;
+  auto out = torch::empty({b, 10, h, w}, x.options());
+  for (int64_t bi = 0; bi < b; ++bi) {
+    const float* src = x.data_ptr<float>() + bi * n;
+    float* o = out.data_ptr<float>() + bi * 10 * n;
+    float* dx = o;           // channel 0
+    float* dy = o + 3 * n;   // channel 3
+    at::parallel_for(0, h, 16, [&](int64_t y0, int64_t y1) {
+      for (int64_t y = y0; y < y1; ++y)
+        for (int64_t xx = 0; xx < w; ++xx) {
+          dx[y * w + xx] = SobelX(src, h, w, y, xx);
+          dy[y * w + xx] = SobelY(src, h, w, y, xx);
+        }
+    });
+    at::parallel_for(0, h, 16, [&](int64_t y0, int64_t y1) {
+      for (int64_t y = y0; y < y1; ++y)
+        for (int64_t xx = 0; xx < w; ++xx) {
+          const int64_t i = y * w + xx;
+          const float gx = dx[i], gy = dy[i];
+          const float gxx = SobelX(dx, h, w, y, xx);
+          const float gyy = SobelY(dy, h, w, y, xx);
+          const float gxy = SobelY(dx, h, w, y, xx);
+          // [dx, dx^2, dxx, dy, dy^2, dyy, dx*dy, dxx*dyy, dxy, dxy^2]
+          o[1 * n + i] = gx * gx;
+          o[2 * n + i] = gxx;
+          o[4 * n + i] = gy * gy;
+          o[5 * n + i] = gyy;
+          o[6 * n + i] = gx * gy;
+          o[7 * n + i] = gxx * gyy;
+          o[8 * n + i] = gxy;
+          o[9 * n + i] = gxy * gxy;
+        }
+    });
+  }
+  return out;
+}
+
+torch::Tensor Conv2dSingleOutputCpu(const torch::Tensor& x_in, const torch::Tensor& weight_in,
+                                    const torch::Tensor& bias) {
+  const auto x = x_in.contiguous();
+  const auto wt = weight_in.contiguous();
+  const int64_t b = x.size(0), c = x.size(1), h = x.size(2), w = x.size(3);
+  const int ks = static_cast<int>(wt.size(2)), pad = ks / 2;
+  const float b0 = bias.defined() ? bias.item<float>() : 0.f;
+  auto out = torch::empty({b, 1, h, w}, x.options());
+  const float* wp = wt.data_ptr<float>();
+  at::parallel_for(0, b * h, 8, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
+      const int64_t bi = i / h, y = i % h;
+      float* o = out.data_ptr<float>() + (bi * h + y) * w;
+      std::fill(o, o + w, b0);
+      for (int64_t ci = 0; ci < c; ++ci) {
+        const float* img = x.data_ptr<float>() + (bi * c + ci) * h * w;
+        for (int dy = 0; dy < ks; ++dy) {
+          const int64_t yy = y + dy - pad;
+          if (yy < 0 || yy >= h) continue;
+          const float* row = img + yy * w;
+          for (int dx = 0; dx < ks; ++dx) {
+            const float cw = wp[(ci * ks + dy) * ks + dx];
+            const int64_t shift = dx - pad;
+            const int64_t x0 = std::max<int64_t>(0, -shift), x1 = std::min<int64_t>(w, w - shift);
+            const float* s = row + shift;
+            for (int64_t xx = x0; xx < x1; ++xx) o[xx] += cw * s[xx];
+          }
+        }
+      }
+    }
+  });
+  return out;
+}
+
+}  // namespace hddnet::nets
