@@ -1,0 +1,34 @@
+#pragma once
+// Drives `colmap mapper` and picks the model with the most registered images.
+#include <string>
+#include <vector>
+
+#include "sfm/model_analyzer.h"
+
+namespace hddnet {
+
+struct MapperOptions {
+  std::string database_path;
+  std::string image_path;
+  std::string output_path;  // created when missing; models go to output_path/0, 1, ...
+  std::string colmap_executable;  // "" = ColmapExecutable()
+  int num_threads = -1;           // --Mapper.num_threads (-1 = all cores)
+  // Passed through verbatim, e.g. {"--Mapper.ba_refine_focal_length", "0"}.
+  std::vector<std::string> extra_args;
+  // COLMAP's output; "" = output_path/mapper.log.
+  std::string log_path;
+  void Check() const;  // throws Error naming the bad option
+};
+
+struct MapperResult {
+  std::vector<ModelStatistics> models;  // every model written, in folder order
+  int best = -1;                        // index into models (most registered images)
+  const ModelStatistics* Best() const { return best >= 0 ? &models[best] : nullptr; }
+};
+
+// Runs the mapper into a fresh output folder (existing numbered model folders are an
+// error: COLMAP would mix them with the new ones) and analyses every model it wrote.
+// Throws Error with the failed command when COLMAP fails or writes no model.
+MapperResult RunMapper(const MapperOptions& options);
+
+}  // namespace hddnet
