@@ -50,6 +50,9 @@ int RunFeatureExtractor(int argc, char** argv) {
   opts.Add("HDDNetExtraction.num_levels_up", &e.num_levels_up, "pyramid levels above the image");
   opts.AddBool("HDDNetExtraction.single_scale", &e.single_scale,
                "the image alone, no pyramid (Key.Net-TI style)");
+  opts.AddBool("HDDNetExtraction.describe_each_level", &e.describe_each_level,
+               "describe keypoints on their own level (1, the release) or all on the input "
+               "image's map (0: one descriptor pass, ~4x cheaper)");
   opts.Add("HDDNetExtraction.nms_size", &e.nms_size, "non-maximum suppression window (odd, px)");
   opts.Add("HDDNetExtraction.border_size", &e.border_size, "border without keypoints (px)");
   opts.AddBool("HDDNetExtraction.allow_untrained_model", &e.allow_untrained_model,

@@ -357,7 +357,7 @@ class Extraction {
     }
     log_ << std::fixed << std::setprecision(2) << " in " << seconds << " s | " << rate
          << " images/s, " << FormatDuration(elapsed) << " elapsed, "
-         << FormatDuration((total - done) / std::max(rate, 1e-9)) << " left\n"
+         << FormatDuration((total - done) / std::max(rate, 1e-9)) << " left" << std::endl
          << std::defaultfloat;
   }
 

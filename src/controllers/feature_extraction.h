@@ -38,7 +38,7 @@ struct FeatureExtractionOptions {
   // kind, e.g. COLMAP's SIFT). Their matches are deleted with them.
   bool overwrite = false;
   // Images per database transaction.
-  int batch_size = 8;
+  int batch_size = 4;
   void Check() const;
 };
 

@@ -39,7 +39,8 @@ std::string HDDNetExtractionOptions::FeatureAffectingText() const {
   os << "max_num_features=" << max_num_features << ";max_image_size=" << max_image_size
      << ";pyramid_factor=" << pyramid_factor << ";num_levels_down=" << num_levels_down
      << ";num_levels_up=" << num_levels_up << ";single_scale=" << single_scale
-     << ";nms_size=" << nms_size << ";border_size=" << border_size;
+     << ";nms_size=" << nms_size << ";border_size=" << border_size
+     << ";describe_each_level=" << describe_each_level;
   return os.str();
 }
 
@@ -49,6 +50,7 @@ namespace {
 struct Level {
   cv::Mat image;       // CV_32FC1, cropped to multiples of 4
   double sx = 1, sy = 1;  // original-image pixels per level pixel
+  bool is_base = false;   // the (possibly downscaled) input image itself
 };
 
 torch::Tensor ToTensor(const cv::Mat& m) {
@@ -121,14 +123,20 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     };
     std::vector<Candidate> all;
     std::vector<torch::Tensor> level_desc(levels.size());
+    size_t base = 0;
+    while (!levels[base].is_base) ++base;
+    torch::Tensor base_dense;
     for (size_t l = 0; l < levels.size(); ++l) {
       if (take[l] == 0) continue;  // the descriptor is only run where points were kept
+      // Sampled on the keypoint's own level (release), or on the base level's map.
+      const size_t dl = options_.describe_each_level ? l : base;
+      const double rx = levels[l].sx / levels[dl].sx, ry = levels[l].sy / levels[dl].sy;
       auto pts = torch::empty({1, take[l], 2});
       auto acc = pts.accessor<float, 3>();
       for (int i = 0; i < take[l]; ++i) {
         const auto& p = peaks[l][i];
-        acc[0][i][0] = static_cast<float>(p.x);
-        acc[0][i][1] = static_cast<float>(p.y);
+        acc[0][i][0] = static_cast<float>((p.x + 0.5) * rx - 0.5);
+        acc[0][i][1] = static_cast<float>((p.y + 0.5) * ry - 0.5);
         FeatureKeypoint kp;
         // Pixel (u, v) of a level covers [u, u+1) x sx original pixels: its centre in
         // COLMAP's convention is (u + 0.5) * sx.
@@ -139,7 +147,13 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
         kp.level = static_cast<int>(l);
         all.push_back({kp, l, static_cast<size_t>(i)});
       }
-      auto dense = model_->descriptor->forward(inputs[l]);
+      torch::Tensor dense;
+      if (dl != base) {
+        dense = model_->descriptor->forward(inputs[l]);
+      } else {
+        if (!base_dense.defined()) base_dense = model_->descriptor->forward(inputs[base]);
+        dense = base_dense;
+      }
       level_desc[l] = nets::SampleDescriptors(dense, pts.to(device_))[0].to(torch::kCPU).contiguous();
     }
     std::stable_sort(all.begin(), all.end(), [](const Candidate& a, const Candidate& b) {
@@ -200,6 +214,7 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
         images.push_back(up);
       }
     }
+    const size_t base_index = images.size();
     images.push_back(base);
     if (!options_.single_scale) {
       cv::Mat prev = base;
@@ -218,16 +233,20 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     // A level must fit the NMS window inside its border, and the networks' windows.
     const int min_side = std::max(2 * options_.border_size + options_.nms_size, 32);
     std::vector<Level> levels;
-    for (const auto& img : images) {
+    for (size_t i = 0; i < images.size(); ++i) {
+      const cv::Mat& img = images[i];
       const int w = img.cols / 4 * 4, h = img.rows / 4 * 4;
       if (std::min(w, h) < min_side) continue;
       Level l;
+      l.is_base = i == base_index;
       l.sx = ow / img.cols;
       l.sy = oh / img.rows;
       l.image = img(cv::Rect(0, 0, w, h)).clone();
       levels.push_back(std::move(l));
     }
-    HDDNET_CHECK(!levels.empty(), "image of ", gray.cols, "x", gray.rows,
+    HDDNET_CHECK(!levels.empty() && images[base_index].cols / 4 * 4 >= min_side &&
+                     images[base_index].rows / 4 * 4 >= min_side,
+                 "image of ", gray.cols, "x", gray.rows,
                  " is too small for extraction (needs at least ", min_side, " pixels per side)");
     return levels;
   }

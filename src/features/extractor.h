@@ -30,6 +30,11 @@ struct HDDNetExtractionOptions {
   int num_levels_up = 1;
   // Single-scale: only the (possibly downscaled) input image, no pyramid at all.
   bool single_scale = false;
+  // Run the descriptor on every pyramid level and describe each keypoint on its own
+  // level (the release), or only on the (downscaled) input image and sample every
+  // keypoint there: one descriptor pass instead of one per level (~4x less work with
+  // the default pyramid); its accuracy cost is measured with eval/.
+  bool describe_each_level = true;
   int nms_size = 15;     // odd, window side in pixels of each level
   int border_size = 15;  // pixels of each level's border without keypoints
   // Refuse models with random weights unless this is set (tests, smoke runs).

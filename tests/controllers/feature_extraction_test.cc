@@ -119,6 +119,26 @@ TEST_F(FeatureExtractionTest, CameraOptions) {
   const auto cam = db->ReadAllCameras().at(0);
   EXPECT_TRUE(cam.prior_focal_length);
   EXPECT_EQ(cam.params, (std::vector<double>{100, 64, 48, 0}));  // SIMPLE_RADIAL f,cx,cy,k
+  db.reset();
+  // existing_camera_id: new images use that camera; a missing id is refused up front.
+  auto e = o;
+  std::ofstream((root_ / "list2.txt").string()) << "a/img0.png\nb/img2.png\n";
+  e.image_list_path = (root_ / "list2.txt").string();
+  e.database_path = (root_ / "db2.db").string();
+  e.reader.camera_params.clear();
+  e.reader.single_camera = false;
+  e.reader.existing_camera_id = 7;
+  EXPECT_THROW(Run(e), Error);
+  {
+    auto db2 = Database::Open(e.database_path);
+    Camera c = cam;
+    c.camera_id = 7;
+    db2->WriteCamera(c, /*use_camera_id=*/true);
+  }
+  EXPECT_TRUE(Run(e).Complete()) << log_.str();
+  auto db2 = Database::Open(e.database_path);
+  EXPECT_EQ(db2->NumCameras(), 1u);
+  for (const auto& img : db2->ReadAllImages()) EXPECT_EQ(img.camera_id, 7u);
 }
 
 TEST_F(FeatureExtractionTest, ResumesAndDetectsOtherSettings) {

@@ -106,6 +106,34 @@ TEST(Extractor, MultiScaleKeypointsCarryTheirLevelScaleInOriginalPixels) {
   }
 }
 
+// Describing on the input image's map changes descriptors of other levels only: the
+// keypoints are the same, and base-level keypoints keep their descriptors exactly.
+TEST(Extractor, SharedDescriptorMapKeepsKeypointsAndBaseLevelDescriptors) {
+  auto o = TestOptions();
+  o.num_levels_down = 2;
+  const cv::Mat img = BlobImage(160, 120, {{50, 40, 2.0}, {110, 70, 5.0}, {80, 90, 3.0}});
+  FeatureKeypoints k1, k2;
+  FeatureDescriptors d1, d2;
+  FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &k1, &d1);
+  o.describe_each_level = false;
+  FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &k2, &d2);
+  ASSERT_EQ(k1.size(), k2.size());
+  int base = 0, other = 0;
+  for (size_t i = 0; i < k1.size(); ++i) {
+    EXPECT_EQ(k1[i].x, k2[i].x);
+    EXPECT_EQ(k1[i].level, k2[i].level);
+    const float diff = (d1.row(i) - d2.row(i)).norm();
+    if (k1[i].scale == 1.f) {
+      ++base;
+      EXPECT_LT(diff, 1e-5);
+    } else if (diff > 1e-3) {
+      ++other;
+    }
+  }
+  EXPECT_GT(base, 0);
+  EXPECT_GT(other, 0);
+}
+
 TEST(Extractor, DownscaledImagesMapBackToFullResolution) {
   auto o = TestOptions();
   o.single_scale = true;
