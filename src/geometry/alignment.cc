@@ -1,0 +1,194 @@
+#include "geometry/alignment.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+
+#include "sfm/colmap_runner.h"
+#include "util/error.h"
+#include "util/misc.h"
+
+namespace hddnet {
+
+Similarity3 EstimateSimilarity(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst) {
+  HDDNET_CHECK(src.cols() == dst.cols(), "EstimateSimilarity: ", src.cols(), " source and ",
+               dst.cols(), " target points");
+  HDDNET_CHECK(src.cols() >= 3, "EstimateSimilarity: need at least 3 points, got ", src.cols());
+  const Eigen::Vector3d mu_s = src.rowwise().mean(), mu_d = dst.rowwise().mean();
+  const Eigen::Matrix3Xd s = src.colwise() - mu_s, d = dst.colwise() - mu_d;
+  const double var_s = s.squaredNorm() / src.cols();
+  const Eigen::Matrix3d cov = d * s.transpose() / src.cols();
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(cov, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Vector3d sv = svd.singularValues();
+  // Collinear (or coincident) sources leave the rotation about their line undetermined.
+  HDDNET_CHECK(var_s > 0 && sv(1) > 1e-9 * std::max(1e-300, sv(0)),
+               "EstimateSimilarity: the points are collinear or coincident");
+  Eigen::Matrix3d S = Eigen::Matrix3d::Identity();
+  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) S(2, 2) = -1;
+  Similarity3 sim;
+  sim.R = svd.matrixU() * S * svd.matrixV().transpose();
+  sim.scale = (sv.asDiagonal() * S).trace() / var_s;
+  sim.t = mu_d - sim.scale * sim.R * mu_s;
+  return sim;
+}
+
+namespace {
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+// atan2 of the quaternion keeps small angles exact (acos of the trace does not).
+double RotationAngleDeg(const Eigen::Matrix3d& R) {
+  const Eigen::Quaterniond q(R);
+  return 2 * std::atan2(q.vec().norm(), std::abs(q.w())) * 180.0 / M_PI;
+}
+}  // namespace
+
+PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& ground_truth) {
+  PoseErrors e;
+  e.num_ground_truth = static_cast<int>(ground_truth.size());
+  std::vector<std::string> names;
+  for (const auto& [name, pose] : estimated) {
+    if (ground_truth.count(name)) names.push_back(name);
+  }
+  e.num_compared = static_cast<int>(names.size());
+  HDDNET_CHECK(names.size() >= 3, "pose error needs at least 3 registered images with ground "
+               "truth, got ", names.size());
+  for (const auto& a : ground_truth)
+    for (const auto& b : ground_truth)
+      e.scene_size = std::max(e.scene_size, (a.second.Center() - b.second.Center()).norm());
+  Eigen::Matrix3Xd src(3, names.size()), dst(3, names.size());
+  for (size_t i = 0; i < names.size(); ++i) {
+    src.col(i) = estimated.at(names[i]).Center();
+    dst.col(i) = ground_truth.at(names[i]).Center();
+  }
+  const Similarity3 sim = EstimateSimilarity(src, dst);
+  std::vector<double> pos, rot;
+  for (size_t i = 0; i < names.size(); ++i) {
+    const double p = (sim.Apply(src.col(i)) - dst.col(i)).norm();
+    // sim maps the estimated world to the true one (X_gt = s R_a X_est + t_a), so the
+    // estimated camera's rotation in the true world is R_est * R_a^T.
+    const Eigen::Matrix3d R_aligned = estimated.at(names[i]).R * sim.R.transpose();
+    const double r = RotationAngleDeg(R_aligned * ground_truth.at(names[i]).R.transpose());
+    e.position_errors[names[i]] = p;
+    e.rotation_errors_deg[names[i]] = r;
+    pos.push_back(p);
+    rot.push_back(r);
+  }
+  e.median_position_error = Median(pos);
+  e.median_relative_position_error = e.scene_size > 0 ? e.median_position_error / e.scene_size : 0;
+  e.median_rotation_error_deg = Median(rot);
+  e.max_rotation_error_deg = *std::max_element(rot.begin(), rot.end());
+  return e;
+}
+
+NamedPoses ReadStrechaCameras(const std::string& dir) {
+  namespace fs = std::filesystem;
+  HDDNET_CHECK(fs::is_directory(dir), "ground-truth camera folder ", dir, " does not exist");
+  NamedPoses poses;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string file = entry.path().filename().string();
+    const std::string suffix = ".camera";
+    if (file.size() <= suffix.size() || file.compare(file.size() - suffix.size(), suffix.size(), suffix))
+      continue;
+    std::istringstream in(ReadFileToString(entry.path().string()));
+    std::vector<double> v;
+    double x;
+    while (in >> x) v.push_back(x);
+    // K (9), distortion (3), R (9), C (3), W H (2).
+    HDDNET_CHECK(v.size() >= 24, "camera file ", entry.path().string(), ": expected K, distortion, "
+                 "R and C (24 numbers), got ", v.size());
+    Eigen::Matrix3d Rcw;  // camera-to-world
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) Rcw(r, c) = v[12 + 3 * r + c];
+    const Eigen::Vector3d C(v[21], v[22], v[23]);
+    HDDNET_CHECK(std::abs(Rcw.determinant() - 1) < 1e-3, "camera file ", entry.path().string(),
+                 ": R is not a rotation (det ", Rcw.determinant(), ")");
+    CameraPose p;
+    p.R = Rcw.transpose();
+    p.t = -p.R * C;
+    poses[file.substr(0, file.size() - suffix.size())] = p;
+  }
+  HDDNET_CHECK(!poses.empty(), "no *.camera files in ", dir);
+  return poses;
+}
+
+NamedPoses ReadColmapImagesText(const std::string& images_txt) {
+  std::istringstream in(ReadFileToString(images_txt));
+  NamedPoses poses;
+  std::string line;
+  int line_no = 0;
+  bool expect_points = false;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (!line.empty() && line[0] == '#') continue;
+    if (expect_points) {  // the 2D points line (may be empty)
+      expect_points = false;
+      continue;
+    }
+    if (Trim(line).empty()) continue;
+    std::istringstream ls(line);
+    long id = 0, camera_id = 0;
+    double qw, qx, qy, qz, tx, ty, tz;
+    std::string name;
+    HDDNET_CHECK(static_cast<bool>(ls >> id >> qw >> qx >> qy >> qz >> tx >> ty >> tz >> camera_id >> name),
+                 images_txt, ":", line_no, ": expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME");
+    CameraPose p;
+    p.R = Eigen::Quaterniond(qw, qx, qy, qz).normalized().toRotationMatrix();
+    p.t = Eigen::Vector3d(tx, ty, tz);
+    poses[name] = p;
+    expect_points = true;
+  }
+  return poses;
+}
+
+NamedPoses ReadGroundTruthPoses(const std::string& path) {
+  namespace fs = std::filesystem;
+  HDDNET_CHECK(fs::exists(path), "ground truth ", path, " does not exist");
+  if (fs::is_regular_file(path)) return ReadColmapImagesText(path);
+  if (fs::is_regular_file(fs::path(path) / "images.txt"))
+    return ReadColmapImagesText((fs::path(path) / "images.txt").string());
+  return ReadStrechaCameras(path);
+}
+
+NamedPoses ReadModelPoses(const std::string& colmap_executable, const std::string& model_path,
+                          const std::string& work_path) {
+  namespace fs = std::filesystem;
+  HDDNET_CHECK(fs::is_directory(model_path), "model ", model_path, " is not a folder");
+  if (fs::is_regular_file(fs::path(model_path) / "images.txt"))
+    return ReadColmapImagesText((fs::path(model_path) / "images.txt").string());
+  std::error_code ec;
+  fs::create_directories(work_path, ec);
+  HDDNET_CHECK(!ec, "cannot create ", work_path, ": ", ec.message());
+  RunColmap(colmap_executable,
+            {"model_converter", "--input_path", model_path, "--output_path", work_path,
+             "--output_type", "TXT"},
+            (fs::path(work_path) / "model_converter.log").string());
+  return ReadColmapImagesText((fs::path(work_path) / "images.txt").string());
+}
+
+std::string PoseErrorsToJson(const PoseErrors& e, int indent) {
+  const std::string pad(indent, ' ');
+  const std::string close(indent >= 2 ? indent - 2 : 0, ' ');
+  std::ostringstream o;
+  o.precision(8);
+  o << "{\n"
+    << pad << "\"num_ground_truth\": " << e.num_ground_truth << ",\n"
+    << pad << "\"num_compared\": " << e.num_compared << ",\n"
+    << pad << "\"scene_size\": " << e.scene_size << ",\n"
+    << pad << "\"median_position_error\": " << e.median_position_error << ",\n"
+    << pad << "\"median_relative_position_error\": " << e.median_relative_position_error << ",\n"
+    << pad << "\"median_rotation_error_deg\": " << e.median_rotation_error_deg << ",\n"
+    << pad << "\"max_rotation_error_deg\": " << e.max_rotation_error_deg << "\n"
+    << close << "}";
+  return o.str();
+}
+
+}  // namespace hddnet

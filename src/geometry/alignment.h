@@ -1,0 +1,70 @@
+#pragma once
+// Pose error of a reconstruction against ground-truth cameras: a similarity transform
+// (Umeyama) maps the reconstructed camera centres onto the true ones, then per camera the
+// position error (as a fraction of the scene size) and the rotation error (degrees).
+#include <map>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace hddnet {
+
+// A camera pose, COLMAP's convention: world-to-camera x_cam = R * X + t.
+struct CameraPose {
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  Eigen::Vector3d Center() const { return -R.transpose() * t; }
+};
+using NamedPoses = std::map<std::string, CameraPose>;  // by image name
+
+// dst ~ scale * R * src + t.
+struct Similarity3 {
+  double scale = 1;
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  Eigen::Vector3d Apply(const Eigen::Vector3d& x) const { return scale * R * x + t; }
+};
+
+// Least-squares similarity (Umeyama 1991) from columns of src to columns of dst. Throws
+// Error with fewer than 3 points or when the source points are (nearly) collinear.
+Similarity3 EstimateSimilarity(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst);
+
+struct PoseErrors {
+  int num_ground_truth = 0;
+  int num_compared = 0;  // estimated images that have ground truth
+  // Scene size: the largest distance between two ground-truth camera centres.
+  double scene_size = 0;
+  double median_position_error = 0;           // ground-truth units
+  double median_relative_position_error = 0;  // median_position_error / scene_size
+  double median_rotation_error_deg = 0;
+  double max_rotation_error_deg = 0;
+  std::map<std::string, double> position_errors, rotation_errors_deg;  // per image
+};
+
+// Aligns `estimated` to `ground_truth` by the similarity of their common camera centres
+// (least squares over all of them) and measures the errors. Throws Error with fewer than
+// 3 common images.
+PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& ground_truth);
+
+// Ground-truth readers.
+// Strecha et al.'s `<image name>.camera` files in `dir` (K, distortion, camera-to-world R,
+// centre C, size): the pose is R_wc = R^T, t = -R^T C.
+NamedPoses ReadStrechaCameras(const std::string& dir);
+// A COLMAP text model's images.txt (IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME, then a
+// line of points per image). Throws Error naming the file and line on bad input.
+NamedPoses ReadColmapImagesText(const std::string& images_txt);
+
+// Ground truth from `path`: a folder of Strecha *.camera files, a COLMAP text model folder
+// (images.txt) or an images.txt file.
+NamedPoses ReadGroundTruthPoses(const std::string& path);
+
+// The registered images' poses of a COLMAP model folder (binary or text): a binary model is
+// converted by `colmap model_converter --output_type TXT` into work_path first.
+NamedPoses ReadModelPoses(const std::string& colmap_executable, const std::string& model_path,
+                          const std::string& work_path);
+
+// JSON object of the summary values (not the per-image maps).
+std::string PoseErrorsToJson(const PoseErrors& e, int indent = 2);
+
+}  // namespace hddnet

@@ -1,0 +1,121 @@
+#include "geometry/alignment.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "util/error.h"
+
+namespace hddnet {
+namespace {
+
+namespace fs = std::filesystem;
+
+Eigen::Matrix3d RandomRotation(std::mt19937* rng) {
+  std::normal_distribution<double> n;
+  return Eigen::Quaterniond(n(*rng), n(*rng), n(*rng), n(*rng)).normalized().toRotationMatrix();
+}
+
+TEST(Alignment, RecoversASimilarity) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-5, 5);
+  Eigen::Matrix3Xd src(3, 10);
+  for (int i = 0; i < 10; ++i) src.col(i) = Eigen::Vector3d(u(rng), u(rng), u(rng));
+  const Eigen::Matrix3d R = RandomRotation(&rng);
+  const Eigen::Vector3d t(1, -2, 3);
+  const Eigen::Matrix3Xd dst = ((2.5 * R * src).colwise() + t);
+  const Similarity3 s = EstimateSimilarity(src, dst);
+  EXPECT_NEAR(s.scale, 2.5, 1e-9);
+  EXPECT_LT((s.R - R).norm(), 1e-9);
+  EXPECT_LT((s.t - t).norm(), 1e-9);
+  // Collinear or too few points are refused.
+  Eigen::Matrix3Xd line(3, 4);
+  for (int i = 0; i < 4; ++i) line.col(i) = Eigen::Vector3d(i, 2 * i, 0);
+  EXPECT_THROW(EstimateSimilarity(line, line), Error);
+  EXPECT_THROW(EstimateSimilarity(src.leftCols(2), dst.leftCols(2)), Error);
+}
+
+// A reconstruction is the truth in another frame (scale, rotation, translation): zero
+// error. Perturbing one camera by a known rotation shows up in its rotation error.
+TEST(Alignment, PoseErrorsAreFrameInvariant) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-3, 3);
+  NamedPoses gt, est;
+  const Eigen::Matrix3d Ra = RandomRotation(&rng);
+  const Eigen::Vector3d ta(4, 5, -6);
+  const double sa = 0.3;
+  for (int i = 0; i < 7; ++i) {
+    CameraPose p;
+    p.R = RandomRotation(&rng);
+    p.t = Eigen::Vector3d(u(rng), u(rng), u(rng));
+    gt["img" + std::to_string(i)] = p;
+    // X_est = sa Ra X_gt + ta: the same camera in that frame.
+    CameraPose q;
+    q.R = p.R * Ra.transpose();
+    q.t = sa * p.t - q.R * ta;
+    est["img" + std::to_string(i)] = q;
+  }
+  est["not_in_gt"] = CameraPose();
+  PoseErrors e = ComputePoseErrors(est, gt);
+  EXPECT_EQ(e.num_compared, 7);
+  EXPECT_EQ(e.num_ground_truth, 7);
+  EXPECT_LT(e.median_position_error, 1e-9);
+  EXPECT_LT(e.median_rotation_error_deg, 1e-6);
+  EXPECT_GT(e.scene_size, 1);
+  // Rotate camera 3 about its own centre by 2 degrees.
+  CameraPose& q = est["img3"];
+  const Eigen::Vector3d c = q.Center();
+  q.R = Eigen::AngleAxisd(2 * M_PI / 180, Eigen::Vector3d::UnitY()).toRotationMatrix() * q.R;
+  q.t = -q.R * c;
+  e = ComputePoseErrors(est, gt);
+  EXPECT_NEAR(e.rotation_errors_deg.at("img3"), 2.0, 1e-6);
+  EXPECT_LT(e.median_rotation_error_deg, 1e-6);
+  EXPECT_NEAR(e.max_rotation_error_deg, 2.0, 1e-6);
+  // Fewer than 3 common images.
+  NamedPoses two{{"img0", est["img0"]}, {"img1", est["img1"]}};
+  EXPECT_THROW(ComputePoseErrors(two, gt), Error);
+}
+
+TEST(Alignment, ReadsStrechaAndColmapGroundTruth) {
+  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "geometry" / "gt_readers";
+  fs::remove_all(dir);
+  fs::create_directories(dir / "strecha");
+  std::mt19937 rng(9);
+  const Eigen::Matrix3d Rcw = RandomRotation(&rng);
+  const Eigen::Vector3d C(1.5, -2, 7);
+  {
+    std::ofstream f(dir / "strecha" / "0001.jpg.camera");
+    f.precision(17);
+    f << "2759 0 1520\n0 2764 1006\n0 0 1\n0 0 0\n";
+    for (int r = 0; r < 3; ++r) f << Rcw(r, 0) << " " << Rcw(r, 1) << " " << Rcw(r, 2) << "\n";
+    f << C.transpose() << "\n3072 2048\n";
+  }
+  std::ofstream(dir / "strecha" / "notes.txt") << "ignored";
+  const NamedPoses s = ReadGroundTruthPoses((dir / "strecha").string());
+  ASSERT_EQ(s.size(), 1u);
+  const CameraPose& p = s.at("0001.jpg");
+  EXPECT_LT((p.Center() - C).norm(), 1e-9);
+  EXPECT_LT((p.R - Rcw.transpose()).norm(), 1e-12);
+
+  fs::create_directories(dir / "colmap");
+  const Eigen::Quaterniond q(Rcw.transpose());
+  {
+    std::ofstream f(dir / "colmap" / "images.txt");
+    f.precision(17);
+    f << "# Image list\n1 " << q.w() << " " << q.x() << " " << q.y() << " " << q.z()
+      << " 1 2 3 1 a.png\n10.5 20.5 -1\n2 1 0 0 0 0 0 0 1 b.png\n\n";
+  }
+  const NamedPoses c = ReadGroundTruthPoses((dir / "colmap").string());
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_LT((c.at("a.png").R - Rcw.transpose()).norm(), 1e-9);
+  EXPECT_LT((c.at("a.png").t - Eigen::Vector3d(1, 2, 3)).norm(), 1e-12);
+  std::ofstream(dir / "bad.txt") << "1 2 3\n";
+  EXPECT_THROW(ReadColmapImagesText((dir / "bad.txt").string()), Error);
+  EXPECT_THROW(ReadGroundTruthPoses((dir / "missing").string()), Error);
+}
+
+}  // namespace
+}  // namespace hddnet
