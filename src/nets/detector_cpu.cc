@@ -121,6 +121,17 @@ torch::Tensor SobelFeaturesCpu(const torch::Tensor& x_in) {
   return out;
 }
 
+namespace {
+
+// o[x] += c * s[x] for x in [x0, x1). Compiled for AVX-512, AVX2 and baseline x86-64;
+// the loader picks the best one (the project builds for generic x86-64).
+__attribute__((target_clones("avx512f", "avx2", "default")))
+void Axpy(float* o, const float* s, float c, int64_t x0, int64_t x1) {
+  for (int64_t x = x0; x < x1; ++x) o[x] += c * s[x];
+}
+
+}  // namespace
+
 torch::Tensor Conv2dSingleOutputCpu(const torch::Tensor& x_in, const torch::Tensor& weight_in,
                                     const torch::Tensor& bias) {
   const auto x = x_in.contiguous();
@@ -145,8 +156,7 @@ torch::Tensor Conv2dSingleOutputCpu(const torch::Tensor& x_in, const torch::Tens
             const float cw = wp[(ci * ks + dy) * ks + dx];
             const int64_t shift = dx - pad;
             const int64_t x0 = std::max<int64_t>(0, -shift), x1 = std::min<int64_t>(w, w - shift);
-            const float* s = row + shift;
-            for (int64_t xx = x0; xx < x1; ++xx) o[xx] += cw * s[xx];
+            Axpy(o, row + shift, cw, x0, x1);
           }
         }
       }

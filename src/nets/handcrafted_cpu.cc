@@ -10,6 +10,8 @@ namespace hddnet::nets {
 namespace {
 
 // resp[k][x] = sum_{dy,dx} w[k][dy][dx] * in(y + dy - pad, x + dx - pad), zero outside.
+// Compiled for AVX-512, AVX2 and baseline x86-64; the loader picks the best one.
+__attribute__((target_clones("avx512f", "avx2", "default")))
 void FilterRow(const float* img, int64_t h, int64_t w, int64_t y, const float* filters, int nk,
                int ks, float* resp) {
   const int pad = ks / 2;
