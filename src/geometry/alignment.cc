@@ -69,7 +69,23 @@ PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& grou
     src.col(i) = estimated.at(names[i]).Center();
     dst.col(i) = ground_truth.at(names[i]).Center();
   }
-  const Similarity3 sim = EstimateSimilarity(src, dst);
+  // Rotation from the camera orientations (chordal mean of R_gt^T R_est), not from the
+  // centres: cameras on an arc or a line leave the rotation about it undetermined by the
+  // centres, and a small centre error would then tilt every camera.
+  Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+  for (const auto& n : names) sum += ground_truth.at(n).R.transpose() * estimated.at(n).R;
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;
+  Similarity3 sim;
+  sim.R = svd.matrixU() * D * svd.matrixV().transpose();
+  // Scale and translation: least squares over the centres given that rotation.
+  const Eigen::Vector3d mu_s = src.rowwise().mean(), mu_d = dst.rowwise().mean();
+  const Eigen::Matrix3Xd rs = sim.R * (src.colwise() - mu_s);
+  const Eigen::Matrix3Xd cd = dst.colwise() - mu_d;
+  HDDNET_CHECK(rs.squaredNorm() > 0, "pose error: the registered camera centres coincide");
+  sim.scale = (rs.array() * cd.array()).sum() / rs.squaredNorm();
+  sim.t = mu_d - sim.scale * sim.R * mu_s;
   std::vector<double> pos, rot;
   for (size_t i = 0; i < names.size(); ++i) {
     const double p = (sim.Apply(src.col(i)) - dst.col(i)).norm();

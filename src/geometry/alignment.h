@@ -1,7 +1,7 @@
 #pragma once
-// Pose error of a reconstruction against ground-truth cameras: a similarity transform
-// (Umeyama) maps the reconstructed camera centres onto the true ones, then per camera the
-// position error (as a fraction of the scene size) and the rotation error (degrees).
+// Pose error of a reconstruction against ground-truth cameras: a similarity transform maps
+// the reconstruction onto the truth, then per camera the position error (as a fraction of
+// the scene size) and the rotation error (degrees).
 #include <map>
 #include <string>
 #include <vector>
@@ -42,9 +42,10 @@ struct PoseErrors {
   std::map<std::string, double> position_errors, rotation_errors_deg;  // per image
 };
 
-// Aligns `estimated` to `ground_truth` by the similarity of their common camera centres
-// (least squares over all of them) and measures the errors. Throws Error with fewer than
-// 3 common images.
+// Aligns `estimated` to `ground_truth` by a similarity over their common images -- the
+// rotation from the camera orientations (chordal mean), scale and translation by least
+// squares over the camera centres -- and measures the errors. Throws Error with fewer
+// than 3 common images.
 PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& ground_truth);
 
 // Ground-truth readers.

@@ -71,9 +71,12 @@ TEST(Alignment, PoseErrorsAreFrameInvariant) {
   q.R = Eigen::AngleAxisd(2 * M_PI / 180, Eigen::Vector3d::UnitY()).toRotationMatrix() * q.R;
   q.t = -q.R * c;
   e = ComputePoseErrors(est, gt);
-  EXPECT_NEAR(e.rotation_errors_deg.at("img3"), 2.0, 1e-6);
-  EXPECT_LT(e.median_rotation_error_deg, 1e-6);
-  EXPECT_NEAR(e.max_rotation_error_deg, 2.0, 1e-6);
+  // The alignment's rotation is the mean over the 7 cameras: it moves by 2/7 degree, so
+  // camera 3 is off by 2 * 6/7 and the others by 2/7.
+  EXPECT_NEAR(e.rotation_errors_deg.at("img3"), 2.0 * 6 / 7, 1e-3);
+  EXPECT_NEAR(e.rotation_errors_deg.at("img0"), 2.0 / 7, 1e-3);
+  EXPECT_NEAR(e.median_rotation_error_deg, 2.0 / 7, 1e-3);
+  EXPECT_NEAR(e.max_rotation_error_deg, 2.0 * 6 / 7, 1e-3);
   // Fewer than 3 common images.
   NamedPoses two{{"img0", est["img0"]}, {"img1", est["img1"]}};
   EXPECT_THROW(ComputePoseErrors(two, gt), Error);
