@@ -5,4 +5,10 @@ int RunFeatureExtractor(int argc, char** argv);
 int RunGenerateScene(int argc, char** argv);
 int RunModelInfo(int argc, char** argv);
 int RunModelInit(int argc, char** argv);
+int RunExhaustiveMatcher(int argc, char** argv);
+int RunMatchesImporter(int argc, char** argv);
+int RunSequentialMatcher(int argc, char** argv);
+int RunRetrievalMatcher(int argc, char** argv);
+int RunMapperCommand(int argc, char** argv);
+int RunModelAnalyzerCommand(int argc, char** argv);
 }  // namespace hddnet

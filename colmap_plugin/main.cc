@@ -26,6 +26,22 @@ const std::vector<Command>& Commands() {
       {"generate_scene", hddnet::RunGenerateScene,
        "render a synthetic scene (images + ground-truth cameras) for demos and tests"},
 #endif
+#ifdef HDDNET_HAVE_MATCHER_COMMANDS
+      {"exhaustive_matcher", hddnet::RunExhaustiveMatcher,
+       "match HDD-Net descriptors of all image pairs, then verify them with colmap"},
+      {"matches_importer", hddnet::RunMatchesImporter,
+       "match the image pairs of a list file (name1 name2), then verify them with colmap"},
+      {"sequential_matcher", hddnet::RunSequentialMatcher,
+       "match each image with its neighbours in name order (video), then verify"},
+      {"retrieval_matcher", hddnet::RunRetrievalMatcher,
+       "match each image with its top-k images by a global (VLAD) descriptor, then verify"},
+#endif
+#ifdef HDDNET_HAVE_SFM_COMMANDS
+      {"mapper", hddnet::RunMapperCommand,
+       "run colmap mapper and report the model with the most registered images"},
+      {"model_analyzer", hddnet::RunModelAnalyzerCommand,
+       "statistics of a model (ETH benchmark columns), as text and JSON; pose errors vs ground truth"},
+#endif
   };
   return commands;
 }

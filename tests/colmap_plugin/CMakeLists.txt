@@ -4,3 +4,9 @@ hddnet_add_test(colmap_plugin_test
   LIBS hddnet_nets hddnet_synth hddnet_util)
 target_include_directories(colmap_plugin_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 add_dependencies(colmap_plugin_test hddnet_colmap)
+
+# The matcher and sfm commands (colmap_plugin/matcher_commands.cc, sfm_commands.cc).
+hddnet_add_test(colmap_plugin_matcher_test
+  matcher_commands_test.cc
+  LIBS hddnet_database hddnet_util)
+add_dependencies(colmap_plugin_matcher_test hddnet_colmap)

@@ -1,0 +1,119 @@
+// hddnet_colmap mapper / model_analyzer: drive COLMAP's mapper and report models as the ETH
+// local-feature benchmark does (plus pose errors against ground truth when given).
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include <unistd.h>
+
+#include "colmap_plugin/commands.h"
+#include "colmap_plugin/option_manager.h"
+#include "geometry/alignment.h"
+#include "sfm/colmap_runner.h"
+#include "sfm/mapper.h"
+#include "sfm/model_analyzer.h"
+#include "util/error.h"
+#include "util/misc.h"
+
+namespace hddnet {
+
+namespace {
+void PrintStatistics(const ModelStatistics& s) {
+  std::cout << "Model: " << s.path << "\n"
+            << "Cameras: " << s.cameras << "\n"
+            << "Images: " << s.images << "\n"
+            << "Registered images: " << s.registered_images << "\n"
+            << "Points: " << s.points << "\n"
+            << "Observations: " << s.observations << "\n"
+            << "Mean track length: " << s.mean_track_length << "\n"
+            << "Mean observations per image: " << s.mean_observations_per_image << "\n"
+            << "Mean reprojection error: " << s.mean_reprojection_error << "px\n";
+}
+}  // namespace
+
+int RunMapperCommand(int argc, char** argv) {
+  MapperOptions o;
+  // Every --Mapper.* option but num_threads goes to colmap mapper verbatim (COLMAP checks
+  // them); the rest is parsed here.
+  std::vector<char*> own_args = {argv[0]};
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a.rfind("--Mapper.", 0) == 0 && a.rfind("--Mapper.num_threads", 0) != 0) {
+      o.extra_args.push_back(a);
+      if (a.find('=') == std::string::npos && i + 1 < argc) o.extra_args.push_back(argv[++i]);
+    } else {
+      own_args.push_back(argv[i]);
+    }
+  }
+  OptionManager opts("mapper");
+  opts.AddRequired("database_path", &o.database_path, "COLMAP database with two_view_geometries");
+  opts.AddRequired("image_path", &o.image_path, "root folder of the images");
+  opts.AddRequired("output_path", &o.output_path, "folder for the models (created; must hold none)");
+  opts.Add("colmap_executable", &o.colmap_executable,
+           "colmap executable (default: $HDDNET_COLMAP_EXECUTABLE, else colmap on PATH)");
+  opts.Add("Mapper.num_threads", &o.num_threads, "threads (-1: all cores)");
+  opts.Add("log_path", &o.log_path, "COLMAP's output (default: output_path/mapper.log)");
+  int code = 0;
+  if (!opts.Parse(static_cast<int>(own_args.size()), own_args.data(), &code)) {
+    if (code == 0) std::cout << "Any other --Mapper.* option of `colmap mapper -h` is passed through.\n";
+    return code;
+  }
+  try {
+    const MapperResult r = RunMapper(o);
+    for (size_t i = 0; i < r.models.size(); ++i)
+      std::cout << "Model " << r.models[i].path << ": " << r.models[i].registered_images
+                << " registered images, " << r.models[i].points << " points\n";
+    std::cout << "Largest model: " << r.Best()->path << "\n";
+    PrintStatistics(*r.Best());
+    return 0;
+  } catch (const std::exception& ex) {
+    std::cerr << "ERROR: " << ex.what() << "\n";
+    return 1;
+  }
+}
+
+int RunModelAnalyzerCommand(int argc, char** argv) {
+  std::string path, json_path, ground_truth_path, colmap_exe;
+  OptionManager opts("model_analyzer");
+  opts.AddRequired("path", &path, "COLMAP model folder (binary or text)");
+  opts.Add("output_json", &json_path, "also write the statistics as JSON to this file");
+  opts.Add("ground_truth_path", &ground_truth_path,
+           "ground-truth cameras (folder of Strecha *.camera files, or a COLMAP text model / "
+           "images.txt): adds pose errors after a similarity alignment");
+  opts.Add("colmap_executable", &colmap_exe,
+           "colmap executable (default: $HDDNET_COLMAP_EXECUTABLE, else colmap on PATH)");
+  int code = 0;
+  if (!opts.Parse(argc, argv, &code)) return code;
+  try {
+    namespace fs = std::filesystem;
+    const std::string exe = ColmapExecutable(colmap_exe);
+    const fs::path work = fs::temp_directory_path() /
+                          ("hddnet_model_analyzer_" + std::to_string(::getpid()));
+    fs::create_directories(work);
+    const ModelStatistics s = AnalyzeModel(exe, path, (work / "model_analyzer.log").string());
+    PrintStatistics(s);
+    std::string json = "{\n  \"statistics\": " + ModelStatisticsToJson(s, 4);
+    if (!ground_truth_path.empty()) {
+      const PoseErrors e = ComputePoseErrors(ReadModelPoses(exe, path, (work / "txt").string()),
+                                             ReadGroundTruthPoses(ground_truth_path));
+      std::cout << "Images with ground truth: " << e.num_compared << " of " << e.num_ground_truth
+                << "\n"
+                << "Median position error: " << e.median_position_error << " ("
+                << 100 * e.median_relative_position_error << " % of the scene size "
+                << e.scene_size << ")\n"
+                << "Median rotation error: " << e.median_rotation_error_deg << " deg\n";
+      json += ",\n  \"pose_errors\": " + PoseErrorsToJson(e, 4);
+    }
+    json += "\n}\n";
+    fs::remove_all(work);
+    if (!json_path.empty()) WriteFileAtomic(json_path, json);
+    return 0;
+  } catch (const std::exception& ex) {
+    std::cerr << "ERROR: " << ex.what() << "\n";
+    return 1;
+  }
+}
+
+}  // namespace hddnet

@@ -1,0 +1,149 @@
+// Runs the hddnet_colmap matcher and sfm commands themselves: options, exit statuses,
+// names missing from a list, and model_analyzer's text and JSON output.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "database/database.h"
+#include "util/misc.h"
+
+namespace hddnet {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Result {
+  int code;
+  std::string out;
+};
+
+Result RunHc(const std::string& args) {
+  const std::string log = HDDNET_TEST_TMP_DIR "/matcher_commands_cmd.log";
+  const int status = std::system((std::string(HDDNET_COLMAP_EXE) + " " + args + " > " + log + " 2>&1").c_str());
+  return {WEXITSTATUS(status), ReadFileToString(log)};
+}
+
+bool HaveColmap() {
+  return std::string(COLMAP_EXECUTABLE).size() > 0 && fs::exists(COLMAP_EXECUTABLE);
+}
+
+TEST(MatcherCommands, HelpListsOptionsWithDefaults) {
+  const auto help = RunHc("help");
+  for (const char* c : {"exhaustive_matcher", "matches_importer", "sequential_matcher",
+                        "retrieval_matcher", "mapper", "model_analyzer"})
+    EXPECT_NE(help.out.find(c), std::string::npos) << c;
+  const auto em = RunHc("exhaustive_matcher -h");
+  EXPECT_EQ(em.code, 0);
+  for (const char* opt : {"--HDDNetMatching.cross_check arg (=1)", "--HDDNetMatching.max_ratio arg (=0.8" /* boost prints 0.80000000000000004 */,
+                          "--HDDNetMatching.max_distance arg (=-1)",
+                          "--HDDNetMatching.min_num_matches arg (=15)",
+                          "--HDDNetMatching.num_threads arg (=-1)",
+                          "--skip_geometric_verification arg (=0)",
+                          "--HDDNetMatching.max_error arg (=4)"})
+    EXPECT_NE(em.out.find(opt), std::string::npos) << opt << "\n" << em.out;
+  EXPECT_NE(RunHc("matches_importer -h").out.find("--match_list_path"), std::string::npos);
+  EXPECT_NE(RunHc("sequential_matcher -h").out.find("--SequentialMatching.overlap arg (=10)"), std::string::npos);
+  EXPECT_NE(RunHc("retrieval_matcher -h").out.find("--RetrievalMatching.num_neighbors arg (=20)"), std::string::npos);
+  EXPECT_NE(RunHc("mapper -h").out.find("--Mapper."), std::string::npos);
+  EXPECT_EQ(RunHc("exhaustive_matcher").code, 2);  // database_path is required
+  EXPECT_EQ(RunHc("exhaustive_matcher --database_path x --HDDNetMatching.bogus 1").code, 2);
+}
+
+TEST(MatcherCommands, MatchesAndReportsMissingNames) {
+  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "matcher_commands";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string db_path = (dir / "db.db").string();
+  std::mt19937 rng(2);
+  std::normal_distribution<float> g;
+  FeatureDescriptors d(100, 32);
+  for (int i = 0; i < 100; ++i) {
+    for (int j = 0; j < 32; ++j) d(i, j) = g(rng);
+    d.row(i).normalize();
+  }
+  image_t ids[2];
+  {
+    auto db = Database::Open(db_path);
+    Camera cam;
+    cam.model_id = kSimplePinhole;
+    cam.width = cam.height = 100;
+    cam.params = {100, 50, 50};
+    const camera_t c = db->WriteCamera(cam);
+    for (int k = 0; k < 2; ++k) {
+      ImageRecord r;
+      r.name = k ? "y.png" : "x.png";
+      r.camera_id = c;
+      ids[k] = db->WriteImage(r);
+      FeatureKeypoints kps(100);
+      for (int i = 0; i < 100; ++i) kps[i].x = kps[i].y = 1 + i;
+      db->WriteKeypoints(ids[k], kps);
+      // y's descriptor rows are x's in reverse order.
+      db->WriteDescriptors(ids[k], k ? FeatureDescriptors(d.colwise().reverse()) : d);
+      FeatureRecord rec;
+      rec.image_id = ids[k];
+      rec.descriptor_dim = 32;
+      rec.num_keypoints = 100;
+      db->WriteFeatureRecord(rec);
+    }
+  }
+  std::ofstream(dir / "pairs.txt") << "x.png y.png\nx.png ghost.png\n";
+  auto r = RunHc("matches_importer --database_path " + db_path + " --match_list_path " +
+                 (dir / "pairs.txt").string() + " --skip_geometric_verification 1");
+  EXPECT_EQ(r.code, 1) << r.out;  // a missing name fails the run, after matching the rest
+  EXPECT_NE(r.out.find("MISSING: image 'ghost.png'"), std::string::npos) << r.out;
+  {
+    auto db = Database::Open(db_path);
+    const FeatureMatches m = db->ReadMatches(ids[0], ids[1]);
+    ASSERT_EQ(m.size(), 100u);
+    for (const auto& p : m) EXPECT_EQ(p.second, 99 - p.first);
+  }
+  r = RunHc("exhaustive_matcher --database_path " + db_path + " --skip_geometric_verification 1");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("1 already done"), std::string::npos) << r.out;
+  r = RunHc("exhaustive_matcher --database_path " + (dir / "nope" / "db.db").string());
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("ERROR"), std::string::npos) << r.out;
+}
+
+// A tiny COLMAP text model: 3 cameras seeing 4 points; its own images.txt as ground truth.
+TEST(SfmCommands, ModelAnalyzerTextJsonAndPoseErrors) {
+  if (!HaveColmap()) GTEST_SKIP() << "colmap not found";
+  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "sfm_commands" / "model";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir / "cameras.txt") << "1 PINHOLE 100 100 100 100 50 50\n";
+  {
+    std::ofstream f(dir / "images.txt");
+    for (int i = 0; i < 3; ++i) {
+      f << i + 1 << " 1 0 0 0 " << -i << " " << 0.1 * i * i << " 0 1 im" << i << ".png\n";
+      for (int p = 0; p < 4; ++p) f << 10 + p << " " << 20 + p << " " << p + 1 << " ";
+      f << "\n";
+    }
+  }
+  {
+    std::ofstream f(dir / "points3D.txt");
+    for (int p = 0; p < 4; ++p)
+      f << p + 1 << " " << p << " 0 5 128 128 128 0.5 1 " << p << " 2 " << p << " 3 " << p << "\n";
+  }
+  const std::string json = (dir / "stats.json").string();
+  const auto r = RunHc("model_analyzer --path " + dir.string() + " --output_json " + json +
+                       " --ground_truth_path " + (dir / "images.txt").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("Registered images: 3"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("Points: 4"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("Observations: 12"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("Median rotation error: 0 deg"), std::string::npos) << r.out;
+  const std::string j = ReadFileToString(json);
+  EXPECT_NE(j.find("\"registered_images\": 3"), std::string::npos) << j;
+  EXPECT_NE(j.find("\"mean_track_length\": 3"), std::string::npos) << j;
+  EXPECT_NE(j.find("\"num_compared\": 3"), std::string::npos) << j;
+  const auto bad = RunHc("model_analyzer --path " + (dir / "missing").string());
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.out.find("model_analyzer --path"), std::string::npos) << bad.out;  // the failed command
+}
+
+}  // namespace
+}  // namespace hddnet
