@@ -1,0 +1,161 @@
+#!/usr/bin/env bash
+# The ETH SfM local-feature benchmark protocol (Schönberger et al. 2017; HDD-Net paper,
+# Table 3) on scene folders: extraction (top N keypoints), exhaustive matching,
+# geometric verification (COLMAP's), colmap mapper, model_analyzer statistics, and -- when
+# the scene has ground-truth cameras -- pose errors after a similarity alignment.
+#
+# Usage:
+#   pipelines/eth_benchmark.sh --output_path OUT [--scenes "DIR1 DIR2"] [--methods "sift hddnet"]
+#       [--build_path build] [--max_num_features 2048] [--max_image_size 1600]
+#       [--model_path models/hddnet_default.hddnet] [--num_threads N]
+#       [--allow_untrained_model 0|1]   (smoke runs only: the row is labelled UNTRAINED)
+#
+# A scene is a folder with images/ (or images directly) and optionally gt_dense_cameras/
+# (Strecha *.camera files) or sparse_gt/ (a COLMAP text model). Writes OUT/results.md,
+# OUT/results.json and per scene and method OUT/<scene>/<method>/ (database, models, logs).
+# Methods: sift = COLMAP 3.8 CPU SIFT with its defaults except max_num_features (and GPU off);
+# hddnet = hddnet_colmap feature_extractor + exhaustive_matcher (COLMAP's verifier).
+# Both use the same camera handling (COLMAP's ImageReader defaults), mapper and analysis.
+set -euo pipefail
+
+OUT=""; SCENES=""; METHODS="sift hddnet"; BUILD="build"; MAXF=2048; MAXSIZE=1600
+MODEL=""; THREADS=$(nproc); UNTRAINED=0
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --output_path) OUT="$2"; shift 2 ;;
+    --scenes) SCENES="$2"; shift 2 ;;
+    --methods) METHODS="$2"; shift 2 ;;
+    --build_path) BUILD="$2"; shift 2 ;;
+    --max_num_features) MAXF="$2"; shift 2 ;;
+    --max_image_size) MAXSIZE="$2"; shift 2 ;;
+    --model_path) MODEL="$2"; shift 2 ;;
+    --num_threads) THREADS="$2"; shift 2 ;;
+    --allow_untrained_model) UNTRAINED="$2"; shift 2 ;;
+    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
+  esac
+done
+[[ -n "$OUT" && -n "$SCENES" ]] || { echo "ERROR: --output_path and --scenes are required" >&2; exit 2; }
+HDD="$BUILD/colmap_plugin/hddnet_colmap"
+COLMAP="${HDDNET_COLMAP_EXECUTABLE:-colmap}"
+ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+[[ -n "$MODEL" ]] || MODEL="$ROOT/models/hddnet_default.hddnet"
+command -v "$COLMAP" >/dev/null || { echo "ERROR: colmap not found" >&2; exit 1; }
+command -v sqlite3 >/dev/null || { echo "ERROR: sqlite3 (Debian package sqlite3) not found" >&2; exit 1; }
+[[ -x "$HDD" ]] || { echo "ERROR: $HDD not built (cmake --build $BUILD --target hddnet_colmap)" >&2; exit 1; }
+mkdir -p "$OUT"
+OUT="$(cd "$OUT" && pwd)"
+
+now() { date +%s.%N; }
+elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
+# Runs a stage, its output to LOG; on failure prints the command and the log's end.
+stage() {
+  local log="$1"; shift
+  echo "\$ $*" >> "$log"
+  if ! "$@" >> "$log" 2>&1; then
+    echo "FAILED: $*" >&2; echo "log: $log" >&2; tail -n 20 "$log" >&2; return 1
+  fi
+}
+field() { grep -m1 "^$2:" "$1" | sed "s/^$2: *//; s/px\$//; s/ .*//"; }
+
+ROWS=""; JSON_ENTRIES=""
+for scene in $SCENES; do
+  scene="$(cd "$scene" && pwd)"; sname="$(basename "$scene")"
+  imgs="$scene/images"; [[ -d "$imgs" ]] || imgs="$scene"
+  gt=""
+  [[ -d "$scene/gt_dense_cameras" ]] && gt="$scene/gt_dense_cameras"
+  [[ -z "$gt" && -d "$scene/sparse_gt" ]] && gt="$scene/sparse_gt"
+  for method in $METHODS; do
+    w="$OUT/$sname/$method"; rm -rf "$w"; mkdir -p "$w/sparse"
+    log="$w/pipeline.log"; db="$w/database.db"
+    (cd "$imgs" && find . -maxdepth 1 -type f \( -iname '*.jpg' -o -iname '*.jpeg' -o -iname '*.png' -o -iname '*.ppm' -o -iname '*.pgm' -o -iname '*.tif' -o -iname '*.bmp' \) | sed 's|^\./||' | sort) > "$w/image_list.txt"
+    nimg=$(wc -l < "$w/image_list.txt")
+    status="ok"; t_ext=""; t_match=""; t_ver=""; t_map=""
+    echo "== $sname / $method ($nimg images)"
+    if [[ "$method" == "hddnet" && ! -f "$MODEL" ]]; then
+      status="skipped: no trained model at $MODEL"
+      echo "   $status"
+    else
+      t0=$(now)
+      if [[ "$method" == "sift" ]]; then
+        stage "$log" "$COLMAP" feature_extractor --database_path "$db" --image_path "$imgs" \
+          --image_list_path "$w/image_list.txt" --SiftExtraction.use_gpu 0 \
+          --SiftExtraction.num_threads "$THREADS" --SiftExtraction.max_num_features "$MAXF" || status="failed: extraction"
+        t1=$(now); t_ext=$(elapsed "$t0" "$t1")
+        # COLMAP's exhaustive matcher matches and verifies in one pass: timed as matching.
+        [[ "$status" == ok ]] && { stage "$log" "$COLMAP" exhaustive_matcher --database_path "$db" \
+          --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" || status="failed: matching"; }
+        t2=$(now); t_match=$(elapsed "$t1" "$t2"); t_ver="(in matching)"
+      elif [[ "$method" == "hddnet" ]]; then
+        stage "$log" "$HDD" feature_extractor --database_path "$db" --image_path "$imgs" \
+          --image_list_path "$w/image_list.txt" --HDDNetExtraction.model_path "$MODEL" \
+          --HDDNetExtraction.max_num_features "$MAXF" --HDDNetExtraction.max_image_size "$MAXSIZE" \
+          --HDDNetExtraction.num_threads "$THREADS" --HDDNetExtraction.allow_untrained_model "$UNTRAINED" \
+          || status="failed: extraction"
+        t1=$(now); t_ext=$(elapsed "$t0" "$t1")
+        [[ "$status" == ok ]] && { stage "$log" "$HDD" exhaustive_matcher --database_path "$db" \
+          --HDDNetMatching.num_threads "$THREADS" --skip_geometric_verification 1 || status="failed: matching"; }
+        t2=$(now); t_match=$(elapsed "$t1" "$t2")
+        # The rerun skips the matched pairs and runs COLMAP's verifier on them.
+        [[ "$status" == ok ]] && { stage "$log" "$HDD" exhaustive_matcher --database_path "$db" \
+          --HDDNetMatching.num_threads "$THREADS" || status="failed: verification"; }
+        t3=$(now); t_ver=$(elapsed "$t2" "$t3"); t2="$t3"
+      else
+        echo "ERROR: unknown method $method" >&2; exit 2
+      fi
+      if [[ "$status" == ok ]]; then
+        stage "$log" "$HDD" mapper --database_path "$db" --image_path "$imgs" --output_path "$w/sparse" \
+          --Mapper.num_threads "$THREADS" || status="failed: mapper"
+        t4=$(now); t_map=$(elapsed "$t2" "$t4")
+      fi
+      if [[ "$status" == ok ]]; then
+        best=$(grep -m1 '^Largest model: ' "$log" | sed 's/^Largest model: //')
+        gtarg=(); [[ -n "$gt" ]] && gtarg=(--ground_truth_path "$gt")
+        stage "$w/analysis.txt" "$HDD" model_analyzer --path "$best" --output_json "$w/model.json" "${gtarg[@]}" \
+          || status="failed: model_analyzer"
+      fi
+    fi
+    reg=""; pts=""; obs=""; tl=""; opi=""; rep=""; perr=""; rerr=""; ipairs=""; imatches=""
+    if [[ -f "$db" ]]; then
+      ipairs=$(sqlite3 "$db" "SELECT count(*) FROM two_view_geometries WHERE rows > 0;" 2>/dev/null || echo "")
+      imatches=$(sqlite3 "$db" "SELECT coalesce(sum(rows), 0) FROM two_view_geometries WHERE rows > 0;" 2>/dev/null || echo "")
+    fi
+    if [[ "$status" == ok ]]; then
+      a="$w/analysis.txt"
+      reg=$(field "$a" "Registered images"); pts=$(field "$a" "Points"); obs=$(field "$a" "Observations")
+      tl=$(field "$a" "Mean track length"); opi=$(field "$a" "Mean observations per image")
+      rep=$(field "$a" "Mean reprojection error")
+      if grep -q '^Median position error' "$a"; then
+        perr=$(grep -m1 '^Median position error' "$a" | sed 's/.*(\([0-9.e+-]*\) % .*/\1/')
+        rerr=$(field "$a" "Median rotation error")
+      fi
+    fi
+    label="$method"; [[ "$method" == hddnet && "$UNTRAINED" == 1 ]] && label="hddnet (UNTRAINED model: smoke run)"
+    ROWS+="| $sname | $label | $nimg | ${reg:--} | ${pts:--} | ${obs:--} | ${tl:--} | ${opi:--} | ${rep:--} | ${ipairs:--} | ${imatches:--} | ${perr:--} | ${rerr:--} | ${t_ext:--} | ${t_match:--} | ${t_ver:--} | ${t_map:--} | $status |"$'\n'
+    model_json="null"; [[ -f "$w/model.json" ]] && model_json=$(cat "$w/model.json")
+    entry="{\"scene\": \"$sname\", \"method\": \"$method\", \"status\": \"$status\", \"images\": $nimg,"
+    entry+=" \"inlier_pairs\": ${ipairs:-null}, \"inlier_matches\": ${imatches:-null},"
+    entry+=" \"seconds\": {\"extraction\": ${t_ext:-null}, \"matching\": ${t_match:-null}, \"verification\": $( [[ "$t_ver" =~ ^[0-9.]+$ ]] && echo "$t_ver" || echo null ), \"mapper\": ${t_map:-null}},"
+    entry+=" \"model\": $model_json}"
+    JSON_ENTRIES+="${JSON_ENTRIES:+,$'\n'}$entry"
+  done
+done
+
+{
+  echo "# ETH SfM benchmark protocol: results"
+  echo
+  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED\`"
+  echo
+  echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL"
+  echo
+  echo "| scene | method | images | registered | sparse points | observations | track length | obs/image | reproj. error (px) | inlier pairs | inlier matches | median position error (% of scene) | median rotation error (deg) | extraction (s) | matching (s) | verification (s) | mapper (s) | status |"
+  echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+  printf "%s" "$ROWS"
+  echo
+  echo "Pose errors (when the scene has ground-truth cameras): the model is mapped onto the truth by a"
+  echo "similarity (rotation: chordal mean of the camera orientations; scale and translation: least"
+  echo "squares over the camera centres); position error as a percentage of the scene size (the largest"
+  echo "distance between two ground-truth camera centres). Times are wall-clock seconds of each stage."
+} > "$OUT/results.md"
+printf '[\n%s\n]\n' "$JSON_ENTRIES" > "$OUT/results.json"
+cat "$OUT/results.md"
