@@ -22,7 +22,9 @@ int RunModelInfo(int argc, char** argv) {
     const auto info = nets::ReadModelFileInfo(path);
     std::cout << "path: " << info.path << "\nhash: " << info.hash
               << "\nformat_version: " << info.format_version
-              << "\ntrained: " << (info.IsTrained() ? "yes" : "NO (random weights)") << "\n";
+              << "\ntrained: "
+              << (info.IsTrained() ? "yes" : "NO (random weights for " + info.UntrainedParts() + ")")
+              << "\n";
     for (const auto& [k, v] : info.metadata) std::cout << "metadata." << k << ": " << v << "\n";
     std::cout << info.config.ToText();
     nets::LoadModelFile(path);  // full validation of the tensors

@@ -74,11 +74,12 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     }
     model_ = nets::LoadModelFile(path, &info_);
     HDDNET_CHECK(info_.IsTrained() || options_.allow_untrained_model, "model file '", path,
-                 "' holds random (untrained) weights, whose features are meaningless; pass "
+                 "' holds random (untrained) weights for: ", info_.UntrainedParts(),
+                 "; its features are meaningless. Pass "
                  "--HDDNetExtraction.allow_untrained_model 1 only for smoke tests");
     if (!info_.IsTrained()) {
-      std::cerr << "WARNING: model '" << path
-                << "' is UNTRAINED (random weights): features are not meaningful\n";
+      std::cerr << "WARNING: model '" << path << "' is UNTRAINED (random weights) for: "
+                << info_.UntrainedParts() << "; features are not meaningful\n";
     }
     model_->eval();
     nets::FoldBatchNorm(model_);

@@ -147,9 +147,19 @@ Parsed Parse(const std::string& path, const std::string& buf) {
 
 }  // namespace
 
-bool ModelFileInfo::IsTrained() const {
+bool ModelFileInfo::IsTrained() const { return UntrainedParts().empty(); }
+
+std::string ModelFileInfo::UntrainedParts() const {
   auto it = metadata.find("training_steps");
-  return it != metadata.end() && std::atol(it->second.c_str()) > 0;
+  if (it == metadata.end() || std::atol(it->second.c_str()) <= 0) return "detector,descriptor";
+  auto parts = metadata.find("trained_parts");
+  if (parts == metadata.end()) return "";  // older files: trained as a whole
+  std::string missing;
+  for (const char* p : {"detector", "descriptor"}) {
+    if (parts->second.find(p) == std::string::npos)
+      missing += std::string(missing.empty() ? "" : ",") + p;
+  }
+  return missing;
 }
 
 void SaveModelFile(const std::string& path, HDDNet& model,

@@ -17,8 +17,12 @@ struct ModelFileInfo {
   ModelConfig config;
   // Free-form, e.g. "training_steps", "training_data", "created", "name", "licence".
   std::map<std::string, std::string> metadata;
-  // A model with no "training_steps" or "training_steps" = 0 has random weights.
+  // A model with no "training_steps" or "training_steps" = 0 has random weights; where
+  // "trained_parts" is set (e.g. "detector" after the detector-only stage), the parts
+  // it does not name are untrained.
   bool IsTrained() const;
+  // "" when fully trained, else the untrained parts, e.g. "descriptor".
+  std::string UntrainedParts() const;
 };
 
 void SaveModelFile(const std::string& path, HDDNet& model,

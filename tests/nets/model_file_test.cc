@@ -56,6 +56,13 @@ TEST(ModelFile, RejectsTruncatedVersionedAndForeignFiles) {
   const std::string path = TmpDir() + "/good.hddnet";
   SaveModelFile(path, a, {});
   EXPECT_FALSE(ReadModelFileInfo(path).IsTrained());
+  // A detector-only stage leaves the descriptor untrained.
+  const std::string partial = TmpDir() + "/detector_only.hddnet";
+  SaveModelFile(partial, a, {{"training_steps", "100"}, {"trained_parts", "detector"}});
+  EXPECT_FALSE(ReadModelFileInfo(partial).IsTrained());
+  EXPECT_EQ(ReadModelFileInfo(partial).UntrainedParts(), "descriptor");
+  SaveModelFile(partial, a, {{"training_steps", "100"}, {"trained_parts", "detector,descriptor"}});
+  EXPECT_TRUE(ReadModelFileInfo(partial).IsTrained());
   const std::string bytes = ReadFileToString(path);
 
   const std::string truncated = TmpDir() + "/truncated.hddnet";
