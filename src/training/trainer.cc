@@ -760,21 +760,35 @@ struct Trainer::Impl {
     }
     const fs::path dir = o.output_dir;
     const bool have_val = fs::exists(dir / "validation.csv");
+    const int panels = (o.TrainsDetector() ? 1 : 0) + (o.TrainsDescriptor() ? 1 : 0) + (have_val ? 1 : 0);
     std::ostringstream gp;
-    gp << "set terminal pngcairo size 1400,500\n"
+    // Raw per-step losses (thin) and their exponential moving average (thick).
+    gp << "set terminal pngcairo noenhanced size " << 480 * panels << ",460\n"
        << "set output 'curves.png'\n"
        << "set datafile separator ','\n"
-       << "set key autotitle columnhead\n"
-       << "set multiplot layout 1," << (have_val ? 3 : 2) << "\n"
-       << "set xlabel 'step'\nset grid\n"
-       << "set title 'detector loss (L_R&D)'\n"
-       << "plot 'log.csv' using 1:6 with lines lw 2, '' using 1:4 with lines, '' using 1:5 with lines\n"
-       << "set title 'descriptor loss (HardNet)'\n"
-       << "plot 'log.csv' using 1:7 with lines lw 2\n";
+       << "set multiplot layout 1," << panels << "\n"
+       << "set xlabel 'step'\nset grid\nset key top right\na = 0.05\n"
+       << "ema(x) = (ema_v = (ema_v != ema_v) ? x : a * x + (1 - a) * ema_v, ema_v)\n";
+    if (o.TrainsDetector()) {
+      gp << "set title 'detector loss (w_msip M-SIP + beta MS-Trip)'\n"
+         << "ema_v = NaN\n"
+         << "plot 'log.csv' using 1:6 with lines lc rgb '#b0c4de' title 'per step', "
+            "'' using 1:(ema($6)) with lines lw 2 lc rgb '#1f3f8f' title 'moving average'\n";
+    }
+    if (o.TrainsDescriptor()) {
+      gp << "set title 'descriptor loss (HardNet)'\n"
+         << "ema_v = NaN\n"
+         << "plot 'log.csv' using 1:7 with lines lc rgb '#f4c2a1' title 'per step', "
+            "'' using 1:(ema($7)) with lines lw 2 lc rgb '#a03010' title 'moving average'\n";
+    }
     if (have_val) {
-      gp << "set title 'validation'\nset yrange [0:1]\n"
-         << "plot 'validation.csv' using 1:3 with linespoints, '' using 1:4 with linespoints, "
-            "'' using 1:5 with linespoints\n";
+      gp << "set title 'validation'\nset yrange [0:1]\nset key bottom right\n"
+         << "plot 'validation.csv' using 1:5 with linespoints title 'repeatability@3px'";
+      if (o.SelectedMetric() != "repeatability") {
+        gp << ", '' using 1:3 with linespoints title 'MMA@3px', '' using 1:4 with linespoints "
+              "title 'MMA@5px'";
+      }
+      gp << "\n";
     }
     gp << "unset multiplot\n";
     WriteFileAtomic((dir / "curves.gp").string(), gp.str());
