@@ -234,6 +234,7 @@ TEST(FeatureMatchingPipeline, ExtractionMatchingMapperRegistersAllImages) {
   eo.extraction.num_threads = 2;
   eo.extraction.max_num_features = 600;
   eo.extraction.num_levels_down = 2;
+  eo.extraction.num_levels_up = 0;  // the up level alone costs twice the image
   eo.extraction.nms_size = 5;
   eo.extraction.border_size = 8;
   eo.reader.camera_model = "PINHOLE";
