@@ -2,6 +2,8 @@
 // COLMAP-style command-line options: "--Section.name value", every option listed with
 // its default by -h, unknown options rejected with a clear message.
 #include <boost/program_options.hpp>
+#include <iomanip>
+#include <sstream>
 #include <string>
 
 namespace hddnet {
@@ -12,7 +14,11 @@ class OptionManager {
 
   template <typename T>
   void Add(const std::string& name, T* value, const std::string& help) {
-    desc_.add_options()(name.c_str(), boost::program_options::value<T>(value)->default_value(*value),
+    // The default as a user would type it (0.8, not 0.80000000000000004).
+    std::ostringstream text;
+    text << std::setprecision(10) << *value;
+    desc_.add_options()(name.c_str(),
+                        boost::program_options::value<T>(value)->default_value(*value, text.str()),
                         help.c_str());
   }
   // Required options have no default.

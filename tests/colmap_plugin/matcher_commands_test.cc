@@ -37,7 +37,7 @@ TEST(MatcherCommands, HelpListsOptionsWithDefaults) {
     EXPECT_NE(help.out.find(c), std::string::npos) << c;
   const auto em = RunHc("exhaustive_matcher -h");
   EXPECT_EQ(em.code, 0);
-  for (const char* opt : {"--HDDNetMatching.cross_check arg (=1)", "--HDDNetMatching.max_ratio arg (=0.8" /* boost prints 0.80000000000000004 */,
+  for (const char* opt : {"--HDDNetMatching.cross_check arg (=1)", "--HDDNetMatching.max_ratio arg (=0.8)",
                           "--HDDNetMatching.max_distance arg (=-1)",
                           "--HDDNetMatching.min_num_matches arg (=15)",
                           "--HDDNetMatching.num_threads arg (=-1)",
