@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <atomic>
+#include <unistd.h>
 
 #include "util/error.h"
 
@@ -71,7 +73,11 @@ std::string ReadFileToString(const std::string& path) {
 }
 
 void WriteFileAtomic(const std::string& path, const std::string& content) {
-  const std::string tmp = path + ".tmp";
+  // A temporary name unique to this process and call: concurrent writers of the same
+  // file (parallel test processes, two runs) never share a temporary.
+  static std::atomic<unsigned> counter{0};
+  const std::string tmp =
+      path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     HDDNET_CHECK(out, "cannot write file '", tmp, "'");

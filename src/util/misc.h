@@ -15,7 +15,8 @@ std::vector<int> ParseIntList(const std::string& s, const std::string& what);
 
 // Reads a whole file (binary); throws Error naming the file.
 std::string ReadFileToString(const std::string& path);
-// Writes atomically: to path.tmp, then rename, so a crash never leaves half a file.
+// Writes atomically: to a temporary beside it, then rename, so a crash never leaves
+// half a file.
 void WriteFileAtomic(const std::string& path, const std::string& content);
 
 // Finds a default model file by name: the build tree's models/, then the install tree's.

@@ -19,7 +19,10 @@ struct Result {
 };
 
 Result RunHc(const std::string& args) {
-  const std::string log = HDDNET_TEST_TMP_DIR "/colmap_plugin_cmd.log";
+  // One log per test: CTest runs the tests of this file in parallel processes.
+  const std::string log = std::string(HDDNET_TEST_TMP_DIR "/colmap_plugin_cmd_") +
+                          ::testing::UnitTest::GetInstance()->current_test_info()->name() +
+                          ".log";
   const int status = std::system((std::string(HDDNET_COLMAP_EXE) + " " + args + " > " + log + " 2>&1").c_str());
   return {WEXITSTATUS(status), ReadFileToString(log)};
 }

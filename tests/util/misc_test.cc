@@ -31,7 +31,8 @@ TEST(Misc, WriteFileAtomicReplacesContent) {
   WriteFileAtomic(path, "one");
   WriteFileAtomic(path, "two");
   EXPECT_EQ(ReadFileToString(path), "two");
-  EXPECT_FALSE(std::filesystem::exists(path + ".tmp"));
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
   EXPECT_THROW(ReadFileToString(dir + "/missing.txt"), Error);
 }
 
