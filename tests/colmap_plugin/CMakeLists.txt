@@ -10,3 +10,4 @@ hddnet_add_test(colmap_plugin_matcher_test
   matcher_commands_test.cc
   LIBS hddnet_database hddnet_util)
 add_dependencies(colmap_plugin_matcher_test hddnet_colmap)
+target_include_directories(colmap_plugin_matcher_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)

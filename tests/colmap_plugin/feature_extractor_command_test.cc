@@ -6,6 +6,7 @@
 
 #include "synth/texture.h"
 #include "testing/blob_model.h"
+#include "testing/run_command.h"
 #include "util/misc.h"
 
 namespace hddnet {
@@ -13,25 +14,13 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct Result {
-  int code;
-  std::string out;
-};
-
-Result RunHc(const std::string& args) {
-  // One log per test: CTest runs the tests of this file in parallel processes.
-  const std::string log = std::string(HDDNET_TEST_TMP_DIR "/colmap_plugin_cmd_") +
-                          ::testing::UnitTest::GetInstance()->current_test_info()->name() +
-                          ".log";
-  const int status = std::system((std::string(HDDNET_COLMAP_EXE) + " " + args + " > " + log + " 2>&1").c_str());
-  return {WEXITSTATUS(status), ReadFileToString(log)};
-}
+using testing::RunHddnetColmap;
 
 TEST(HddnetColmapCommand, HelpListsCommandsAndOptionsWithDefaults) {
-  const auto help = RunHc("help");
+  const auto help = RunHddnetColmap("help");
   EXPECT_EQ(help.code, 0);
   EXPECT_NE(help.out.find("feature_extractor"), std::string::npos);
-  const auto fe = RunHc("feature_extractor -h");
+  const auto fe = RunHddnetColmap("feature_extractor -h");
   EXPECT_EQ(fe.code, 0);
   for (const char* opt : {"--database_path", "--image_path", "--image_list_path",
                           "--ImageReader.camera_model arg (=SIMPLE_RADIAL)",
@@ -41,8 +30,8 @@ TEST(HddnetColmapCommand, HelpListsCommandsAndOptionsWithDefaults) {
                           "--HDDNetExtraction.model_path", "--HDDNetExtraction.num_threads arg (=-1)",
                           "--HDDNetExtraction.nms_size arg (=15)", "--overwrite arg (=0)"})
     EXPECT_NE(fe.out.find(opt), std::string::npos) << opt;
-  EXPECT_EQ(RunHc("no_such_command").code, 2);
-  EXPECT_NE(RunHc("feature_extractor --bogus 1").out.find("bogus"), std::string::npos);
+  EXPECT_EQ(RunHddnetColmap("no_such_command").code, 2);
+  EXPECT_NE(RunHddnetColmap("feature_extractor --bogus 1").out.find("bogus"), std::string::npos);
 }
 
 TEST(HddnetColmapCommand, ExitStatusReflectsTheRun) {
@@ -59,25 +48,25 @@ TEST(HddnetColmapCommand, ExitStatusReflectsTheRun) {
                              " --HDDNetExtraction.allow_untrained_model 1"
                              " --HDDNetExtraction.num_levels_down 1";
   // Missing folder: non-zero, named, no database created.
-  auto r = RunHc("feature_extractor --image_path " + (root / "nope").string() + common);
+  auto r = RunHddnetColmap("feature_extractor --image_path " + (root / "nope").string() + common);
   EXPECT_NE(r.code, 0);
   EXPECT_NE(r.out.find((root / "nope").string()), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(root / "db.db"));
   // Untrained model without the flag: refused.
-  r = RunHc("feature_extractor --image_path " + (root / "images").string() + " --database_path " +
+  r = RunHddnetColmap("feature_extractor --image_path " + (root / "images").string() + " --database_path " +
           (root / "db.db").string() + " --HDDNetExtraction.model_path " + model);
   EXPECT_NE(r.code, 0);
   EXPECT_NE(r.out.find("untrained"), std::string::npos) << r.out;
   // A good run, then a resumed one: both 0.
-  r = RunHc("feature_extractor --image_path " + (root / "images").string() + common);
+  r = RunHddnetColmap("feature_extractor --image_path " + (root / "images").string() + common);
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("[2/2]"), std::string::npos) << r.out;
-  r = RunHc("feature_extractor --image_path " + (root / "images").string() + common);
+  r = RunHddnetColmap("feature_extractor --image_path " + (root / "images").string() + common);
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("2 already done"), std::string::npos) << r.out;
   // One bad image: the others are written, the exit status says the run is incomplete.
   WriteFileAtomic((root / "images" / "bad.png").string(), "garbage");
-  r = RunHc("feature_extractor --image_path " + (root / "images").string() + common);
+  r = RunHddnetColmap("feature_extractor --image_path " + (root / "images").string() + common);
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_NE(r.out.find("bad.png"), std::string::npos) << r.out;
 }

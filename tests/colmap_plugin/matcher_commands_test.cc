@@ -8,6 +8,7 @@
 #include <random>
 
 #include "database/database.h"
+#include "testing/run_command.h"
 #include "util/misc.h"
 
 namespace hddnet {
@@ -15,30 +16,18 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct Result {
-  int code;
-  std::string out;
-};
-
-Result RunHc(const std::string& args) {
-  // One log per test: CTest runs the tests of this file in parallel processes.
-  const std::string log = std::string(HDDNET_TEST_TMP_DIR "/matcher_commands_cmd_") +
-                          ::testing::UnitTest::GetInstance()->current_test_info()->name() +
-                          ".log";
-  const int status = std::system((std::string(HDDNET_COLMAP_EXE) + " " + args + " > " + log + " 2>&1").c_str());
-  return {WEXITSTATUS(status), ReadFileToString(log)};
-}
+using testing::RunHddnetColmap;
 
 bool HaveColmap() {
   return std::string(COLMAP_EXECUTABLE).size() > 0 && fs::exists(COLMAP_EXECUTABLE);
 }
 
 TEST(MatcherCommands, HelpListsOptionsWithDefaults) {
-  const auto help = RunHc("help");
+  const auto help = RunHddnetColmap("help");
   for (const char* c : {"exhaustive_matcher", "matches_importer", "sequential_matcher",
                         "retrieval_matcher", "mapper", "model_analyzer"})
     EXPECT_NE(help.out.find(c), std::string::npos) << c;
-  const auto em = RunHc("exhaustive_matcher -h");
+  const auto em = RunHddnetColmap("exhaustive_matcher -h");
   EXPECT_EQ(em.code, 0);
   for (const char* opt : {"--HDDNetMatching.cross_check arg (=1)", "--HDDNetMatching.max_ratio arg (=0.8)",
                           "--HDDNetMatching.max_distance arg (=-1)",
@@ -47,12 +36,12 @@ TEST(MatcherCommands, HelpListsOptionsWithDefaults) {
                           "--skip_geometric_verification arg (=0)",
                           "--HDDNetMatching.max_error arg (=4)"})
     EXPECT_NE(em.out.find(opt), std::string::npos) << opt << "\n" << em.out;
-  EXPECT_NE(RunHc("matches_importer -h").out.find("--match_list_path"), std::string::npos);
-  EXPECT_NE(RunHc("sequential_matcher -h").out.find("--SequentialMatching.overlap arg (=10)"), std::string::npos);
-  EXPECT_NE(RunHc("retrieval_matcher -h").out.find("--RetrievalMatching.num_neighbors arg (=20)"), std::string::npos);
-  EXPECT_NE(RunHc("mapper -h").out.find("--Mapper."), std::string::npos);
-  EXPECT_EQ(RunHc("exhaustive_matcher").code, 2);  // database_path is required
-  EXPECT_EQ(RunHc("exhaustive_matcher --database_path x --HDDNetMatching.bogus 1").code, 2);
+  EXPECT_NE(RunHddnetColmap("matches_importer -h").out.find("--match_list_path"), std::string::npos);
+  EXPECT_NE(RunHddnetColmap("sequential_matcher -h").out.find("--SequentialMatching.overlap arg (=10)"), std::string::npos);
+  EXPECT_NE(RunHddnetColmap("retrieval_matcher -h").out.find("--RetrievalMatching.num_neighbors arg (=20)"), std::string::npos);
+  EXPECT_NE(RunHddnetColmap("mapper -h").out.find("--Mapper."), std::string::npos);
+  EXPECT_EQ(RunHddnetColmap("exhaustive_matcher").code, 2);  // database_path is required
+  EXPECT_EQ(RunHddnetColmap("exhaustive_matcher --database_path x --HDDNetMatching.bogus 1").code, 2);
 }
 
 TEST(MatcherCommands, MatchesAndReportsMissingNames) {
@@ -93,7 +82,7 @@ TEST(MatcherCommands, MatchesAndReportsMissingNames) {
     }
   }
   std::ofstream(dir / "pairs.txt") << "x.png y.png\nx.png ghost.png\n";
-  auto r = RunHc("matches_importer --database_path " + db_path + " --match_list_path " +
+  auto r = RunHddnetColmap("matches_importer --database_path " + db_path + " --match_list_path " +
                  (dir / "pairs.txt").string() + " --skip_geometric_verification 1");
   EXPECT_EQ(r.code, 1) << r.out;  // a missing name fails the run, after matching the rest
   EXPECT_NE(r.out.find("MISSING: image 'ghost.png'"), std::string::npos) << r.out;
@@ -103,10 +92,10 @@ TEST(MatcherCommands, MatchesAndReportsMissingNames) {
     ASSERT_EQ(m.size(), 100u);
     for (const auto& p : m) EXPECT_EQ(p.second, 99 - p.first);
   }
-  r = RunHc("exhaustive_matcher --database_path " + db_path + " --skip_geometric_verification 1");
+  r = RunHddnetColmap("exhaustive_matcher --database_path " + db_path + " --skip_geometric_verification 1");
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("1 already done"), std::string::npos) << r.out;
-  r = RunHc("exhaustive_matcher --database_path " + (dir / "nope" / "db.db").string());
+  r = RunHddnetColmap("exhaustive_matcher --database_path " + (dir / "nope" / "db.db").string());
   EXPECT_NE(r.code, 0);
   EXPECT_NE(r.out.find("ERROR"), std::string::npos) << r.out;
 }
@@ -132,7 +121,7 @@ TEST(SfmCommands, ModelAnalyzerTextJsonAndPoseErrors) {
       f << p + 1 << " " << p << " 0 5 128 128 128 0.5 1 " << p << " 2 " << p << " 3 " << p << "\n";
   }
   const std::string json = (dir / "stats.json").string();
-  const auto r = RunHc("model_analyzer --path " + dir.string() + " --output_json " + json +
+  const auto r = RunHddnetColmap("model_analyzer --path " + dir.string() + " --output_json " + json +
                        " --ground_truth_path " + (dir / "images.txt").string());
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("Registered images: 3"), std::string::npos) << r.out;
@@ -143,7 +132,7 @@ TEST(SfmCommands, ModelAnalyzerTextJsonAndPoseErrors) {
   EXPECT_NE(j.find("\"registered_images\": 3"), std::string::npos) << j;
   EXPECT_NE(j.find("\"mean_track_length\": 3"), std::string::npos) << j;
   EXPECT_NE(j.find("\"num_compared\": 3"), std::string::npos) << j;
-  const auto bad = RunHc("model_analyzer --path " + (dir / "missing").string());
+  const auto bad = RunHddnetColmap("model_analyzer --path " + (dir / "missing").string());
   EXPECT_NE(bad.code, 0);
   EXPECT_NE(bad.out.find("model_analyzer --path"), std::string::npos) << bad.out;  // the failed command
 }
