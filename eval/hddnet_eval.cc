@@ -116,6 +116,7 @@ int RunHomography(int argc, char** argv) {
   const std::vector<int> budgets = ParseIntList(budgets_text, "--num_features");
   HDDNET_CHECK(!budgets.empty(), "--num_features is empty");
   hddnet_options.num_threads = num_threads;
+  hddnet_options.budgets = budgets;
   colmap_options.num_threads = num_threads;
 
   std::vector<std::unique_ptr<LocalFeatureMethod>> methods;

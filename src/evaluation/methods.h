@@ -61,6 +61,9 @@ struct HDDNetMethodOptions {
   int num_threads = -1;
   bool allow_untrained_model = false;  // random weights: smoke tests only
   bool single_scale = false;
+  // Budgets the evaluation will ask for: each image is extracted once for all of them
+  // (FeatureExtractor::ExtractBudgets) instead of once per budget.
+  std::vector<int> budgets;
 };
 // Throws Error when the library was built without the HDD-Net extractor.
 std::unique_ptr<LocalFeatureMethod> CreateHDDNetMethod(const HDDNetMethodOptions& options);

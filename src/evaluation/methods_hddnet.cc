@@ -1,6 +1,7 @@
 // The `hddnet` evaluation method, in its own file: it is the only one that needs
 // the HDD-Net extractor (and with it LibTorch), and it is built only when
 // hddnet_features is (see CMakeLists.txt).
+#include <algorithm>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 
@@ -39,11 +40,30 @@ class HDDNetMethod : public LocalFeatureMethod {
   void Extract(const std::string& image_path, int max_features, FeatureKeypoints* keypoints,
                FeatureDescriptors* descriptors) override {
     HDDNET_CHECK(max_features >= 1, "hddnet: the budget must be >= 1, got ", max_features);
-    const cv::Mat gray8 = cv::imread(image_path, cv::IMREAD_GRAYSCALE);
-    HDDNET_CHECK(!gray8.empty(), "hddnet: cannot read image '", image_path, "'");
-    cv::Mat gray;
-    gray8.convertTo(gray, CV_32F, 1.0 / 255.0);
-    Get(max_features).Extract(gray, cv::Mat(), keypoints, descriptors);
+    const auto& bs = options_.budgets;
+    const bool shared = std::find(bs.begin(), bs.end(), max_features) != bs.end();
+    // One network run per image for all budgets; each result is handed out once.
+    const auto key = std::make_pair(image_path, max_features);
+    auto it = cache_.find(key);
+    if (it == cache_.end()) {
+      const cv::Mat gray8 = cv::imread(image_path, cv::IMREAD_GRAYSCALE);
+      HDDNET_CHECK(!gray8.empty(), "hddnet: cannot read image '", image_path, "'");
+      cv::Mat gray;
+      gray8.convertTo(gray, CV_32F, 1.0 / 255.0);
+      if (!shared) {
+        Get(max_features).Extract(gray, cv::Mat(), keypoints, descriptors);
+        return;
+      }
+      std::vector<FeatureKeypoints> k;
+      std::vector<FeatureDescriptors> d;
+      Get(*std::max_element(bs.begin(), bs.end())).ExtractBudgets(gray, cv::Mat(), bs, &k, &d);
+      for (size_t i = 0; i < bs.size(); ++i)
+        cache_[std::make_pair(image_path, bs[i])] = {std::move(k[i]), std::move(d[i])};
+      it = cache_.find(key);
+    }
+    *keypoints = std::move(it->second.first);
+    *descriptors = std::move(it->second.second);
+    cache_.erase(it);
   }
 
  private:
@@ -66,6 +86,7 @@ class HDDNetMethod : public LocalFeatureMethod {
 
   HDDNetMethodOptions options_;
   std::map<int, std::unique_ptr<FeatureExtractor>> extractors_;
+  std::map<std::pair<std::string, int>, std::pair<FeatureKeypoints, FeatureDescriptors>> cache_;
 };
 
 }  // namespace

@@ -95,15 +95,26 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
 
   void Extract(const cv::Mat& gray, const cv::Mat& mask, FeatureKeypoints* keypoints,
                FeatureDescriptors* descriptors) override {
+    std::vector<FeatureKeypoints> k;
+    std::vector<FeatureDescriptors> d;
+    ExtractBudgets(gray, mask, {options_.max_num_features}, &k, &d);
+    *keypoints = std::move(k[0]);
+    *descriptors = std::move(d[0]);
+  }
+
+  void ExtractBudgets(const cv::Mat& gray, const cv::Mat& mask, const std::vector<int>& budgets,
+                      std::vector<FeatureKeypoints>* keypoints,
+                      std::vector<FeatureDescriptors>* descriptors) override {
     HDDNET_CHECK(!gray.empty() && gray.type() == CV_32FC1,
                  "Extract: expected a non-empty CV_32FC1 image");
     HDDNET_CHECK(mask.empty() || (mask.type() == CV_8UC1 && mask.size() == gray.size()),
                  "Extract: the mask must be CV_8UC1 of the image's size");
+    HDDNET_CHECK(!budgets.empty(), "ExtractBudgets: no budgets given");
+    for (int b : budgets) HDDNET_CHECK(b >= 1, "ExtractBudgets: budget ", b, " is not >= 1");
     torch::InferenceMode inference;
     const std::vector<Level> levels = BuildPyramid(gray);
     std::vector<double> areas;
     for (const auto& l : levels) areas.push_back(static_cast<double>(l.image.total()));
-    const std::vector<int> quotas = PointsPerLevel(options_.max_num_features, areas);
 
     std::vector<std::vector<ScorePeak>> peaks(levels.size());
     std::vector<torch::Tensor> inputs(levels.size());
@@ -116,37 +127,29 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       if (!mask.empty()) FilterMasked(levels[l], mask, &peaks[l]);
       counts[l] = peaks[l].size();
     }
-    const std::vector<int> take = TakePerLevel(counts, quotas);
+    std::vector<std::vector<int>> takes;
+    std::vector<int> take_max(levels.size(), 0);
+    for (int b : budgets) {
+      takes.push_back(TakePerLevel(counts, PointsPerLevel(b, areas)));
+      for (size_t l = 0; l < levels.size(); ++l) take_max[l] = std::max(take_max[l], takes.back()[l]);
+    }
 
-    struct Candidate {
-      FeatureKeypoint kp;
-      size_t level, row;
-    };
-    std::vector<Candidate> all;
-    std::vector<torch::Tensor> level_desc(levels.size());
+    // Describe the first take_max[l] peaks of each level once; every budget's
+    // selection is a prefix of them (peaks come sorted by score).
     size_t base = 0;
     while (!levels[base].is_base) ++base;
+    std::vector<torch::Tensor> level_desc(levels.size());
     torch::Tensor base_dense;
     for (size_t l = 0; l < levels.size(); ++l) {
-      if (take[l] == 0) continue;  // the descriptor is only run where points were kept
+      if (take_max[l] == 0) continue;  // the descriptor is only run where points are kept
       // Sampled on the keypoint's own level (release), or on the base level's map.
       const size_t dl = options_.describe_each_level ? l : base;
       const double rx = levels[l].sx / levels[dl].sx, ry = levels[l].sy / levels[dl].sy;
-      auto pts = torch::empty({1, take[l], 2});
+      auto pts = torch::empty({1, take_max[l], 2});
       auto acc = pts.accessor<float, 3>();
-      for (int i = 0; i < take[l]; ++i) {
-        const auto& p = peaks[l][i];
-        acc[0][i][0] = static_cast<float>((p.x + 0.5) * rx - 0.5);
-        acc[0][i][1] = static_cast<float>((p.y + 0.5) * ry - 0.5);
-        FeatureKeypoint kp;
-        // Pixel (u, v) of a level covers [u, u+1) x sx original pixels: its centre in
-        // COLMAP's convention is (u + 0.5) * sx.
-        kp.x = static_cast<float>((p.x + 0.5) * levels[l].sx);
-        kp.y = static_cast<float>((p.y + 0.5) * levels[l].sy);
-        kp.scale = static_cast<float>(std::sqrt(levels[l].sx * levels[l].sy));
-        kp.score = p.score;
-        kp.level = static_cast<int>(l);
-        all.push_back({kp, l, static_cast<size_t>(i)});
+      for (int i = 0; i < take_max[l]; ++i) {
+        acc[0][i][0] = static_cast<float>((peaks[l][i].x + 0.5) * rx - 0.5);
+        acc[0][i][1] = static_cast<float>((peaks[l][i].y + 0.5) * ry - 0.5);
       }
       torch::Tensor dense;
       if (dl != base) {
@@ -157,20 +160,43 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       }
       level_desc[l] = nets::SampleDescriptors(dense, pts.to(device_))[0].to(torch::kCPU).contiguous();
     }
-    std::stable_sort(all.begin(), all.end(), [](const Candidate& a, const Candidate& b) {
-      return a.kp.score > b.kp.score;
-    });
-    if (all.size() > static_cast<size_t>(options_.max_num_features))
-      all.resize(options_.max_num_features);
 
+    keypoints->assign(budgets.size(), {});
+    descriptors->assign(budgets.size(), {});
     const int dim = descriptor_dim();
-    keypoints->clear();
-    keypoints->reserve(all.size());
-    descriptors->resize(static_cast<Eigen::Index>(all.size()), dim);
-    for (size_t i = 0; i < all.size(); ++i) {
-      keypoints->push_back(all[i].kp);
-      const float* src = level_desc[all[i].level].data_ptr<float>() + all[i].row * dim;
-      std::copy(src, src + dim, descriptors->row(static_cast<Eigen::Index>(i)).data());
+    for (size_t bi = 0; bi < budgets.size(); ++bi) {
+      struct Candidate {
+        FeatureKeypoint kp;
+        size_t level, row;
+      };
+      std::vector<Candidate> all;
+      for (size_t l = 0; l < levels.size(); ++l) {
+        for (int i = 0; i < takes[bi][l]; ++i) {
+          const auto& p = peaks[l][i];
+          FeatureKeypoint kp;
+          // Pixel (u, v) of a level covers [u, u+1) x sx original pixels: its centre in
+          // COLMAP's convention is (u + 0.5) * sx.
+          kp.x = static_cast<float>((p.x + 0.5) * levels[l].sx);
+          kp.y = static_cast<float>((p.y + 0.5) * levels[l].sy);
+          kp.scale = static_cast<float>(std::sqrt(levels[l].sx * levels[l].sy));
+          kp.score = p.score;
+          kp.level = static_cast<int>(l);
+          all.push_back({kp, l, static_cast<size_t>(i)});
+        }
+      }
+      std::stable_sort(all.begin(), all.end(), [](const Candidate& a, const Candidate& b) {
+        return a.kp.score > b.kp.score;
+      });
+      if (all.size() > static_cast<size_t>(budgets[bi])) all.resize(budgets[bi]);
+      FeatureKeypoints& kps = (*keypoints)[bi];
+      FeatureDescriptors& desc = (*descriptors)[bi];
+      kps.reserve(all.size());
+      desc.resize(static_cast<Eigen::Index>(all.size()), dim);
+      for (size_t i = 0; i < all.size(); ++i) {
+        kps.push_back(all[i].kp);
+        const float* src = level_desc[all[i].level].data_ptr<float>() + all[i].row * dim;
+        std::copy(src, src + dim, desc.row(static_cast<Eigen::Index>(i)).data());
+      }
     }
   }
 

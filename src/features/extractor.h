@@ -4,6 +4,7 @@
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 #include "features/types.h"
 
@@ -56,6 +57,15 @@ class FeatureExtractor {
   // rows aligned with them.
   virtual void Extract(const cv::Mat& gray, const cv::Mat& mask, FeatureKeypoints* keypoints,
                        FeatureDescriptors* descriptors) = 0;
+
+  // The same extraction at several budgets from one run of the networks (what the
+  // evaluation's 100/500/1000 needs): (*keypoints)[i] and (*descriptors)[i] are exactly
+  // what Extract returns with max_num_features = budgets[i]. The per-level quotas depend
+  // on the budget, so the top 100 of a 1000-point extraction is not the 100-point one.
+  virtual void ExtractBudgets(const cv::Mat& gray, const cv::Mat& mask,
+                              const std::vector<int>& budgets,
+                              std::vector<FeatureKeypoints>* keypoints,
+                              std::vector<FeatureDescriptors>* descriptors) = 0;
 
   virtual const nets::ModelFileInfo& model_info() const = 0;
   virtual std::string descriptor_type() const = 0;  // e.g. "hddnet-release-128"

@@ -83,5 +83,32 @@ TEST(HDDNetMethod, ExtractsLabelledFeaturesInColmapConvention) {
   EXPECT_FALSE(k.empty());
 }
 
+// With the budgets declared, each image runs the networks once for all of them; the
+// features must be those of one extraction per budget, in any request order.
+TEST(HDDNetMethod, DeclaredBudgetsShareOneExtractionWithTheSameResult) {
+  fs::create_directories(kTmp);
+  HDDNetMethodOptions options;
+  options.model_path = ModelPath();
+  options.allow_untrained_model = true;
+  options.num_threads = 2;
+  auto single = CreateHDDNetMethod(options);
+  options.budgets = {2, 50};
+  auto shared = CreateHDDNetMethod(options);
+  const std::string image = BlobImage();
+  for (int budget : {50, 2, 50}) {  // the second 50 is a fresh extraction, not a stale copy
+    FeatureKeypoints k1, k2;
+    FeatureDescriptors d1, d2;
+    single->Extract(image, budget, &k1, &d1);
+    shared->Extract(image, budget, &k2, &d2);
+    ASSERT_EQ(k1.size(), k2.size()) << budget;
+    ASSERT_FALSE(k2.empty());
+    for (size_t i = 0; i < k1.size(); ++i) {
+      EXPECT_EQ(k1[i].x, k2[i].x);
+      EXPECT_EQ(k1[i].y, k2[i].y);
+    }
+    EXPECT_LT((d1 - d2).norm(), 1e-5f);
+  }
+}
+
 }  // namespace
 }  // namespace hddnet

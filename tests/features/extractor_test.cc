@@ -166,6 +166,39 @@ TEST(Extractor, MaskAndBudget) {
   EXPECT_EQ(desc.rows(), 1);
 }
 
+// One network run for several budgets gives exactly what one run per budget gives.
+TEST(Extractor, ExtractBudgetsEqualsOneExtractionPerBudget) {
+  std::vector<cv::Point3d> blobs;
+  for (int i = 0; i < 40; ++i)
+    blobs.push_back({20.0 + (i % 8) * 35.0 + (i % 3), 20.0 + (i / 8) * 40.0, 1.5 + (i % 5)});
+  const cv::Mat img = BlobImage(320, 240, blobs);
+  const std::vector<int> budgets = {5, 17, 60};
+  auto o = TestOptions();
+  std::vector<FeatureKeypoints> kb;
+  std::vector<FeatureDescriptors> db;
+  FeatureExtractor::Create(o)->ExtractBudgets(img, cv::Mat(), budgets, &kb, &db);
+  ASSERT_EQ(kb.size(), budgets.size());
+  bool quotas_matter = false;
+  for (size_t b = 0; b < budgets.size(); ++b) {
+    o.max_num_features = budgets[b];
+    FeatureKeypoints k;
+    FeatureDescriptors d;
+    FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &k, &d);
+    ASSERT_EQ(k.size(), kb[b].size()) << budgets[b];
+    EXPECT_LE(static_cast<int>(k.size()), budgets[b]);
+    for (size_t i = 0; i < k.size(); ++i) {
+      EXPECT_EQ(k[i].x, kb[b][i].x);
+      EXPECT_EQ(k[i].y, kb[b][i].y);
+      EXPECT_EQ(k[i].level, kb[b][i].level);
+    }
+    EXPECT_LT((d - db[b]).norm(), 1e-5f);  // sampling batches differ: float rounding only
+    // The smaller budget is not simply a prefix of the largest one.
+    for (size_t i = 0; i < k.size() && b + 1 < budgets.size(); ++i)
+      if (k[i].x != kb.back()[i].x || k[i].y != kb.back()[i].y) quotas_matter = true;
+  }
+  EXPECT_TRUE(quotas_matter);
+}
+
 TEST(Extractor, PaperVariantGives256d) {
   const std::string p = HDDNET_TEST_TMP_DIR "/features/blob_paper.hddnet";
   testing::WriteBlobDetectorModel(p, nets::ModelConfig::Paper());
