@@ -67,6 +67,8 @@ void PairGeneratorOptions::Check() const {
   HDDNET_CHECK(val_pairs_per_image >= 1, "data.val_pairs_per_image must be >= 1, got ",
                val_pairs_per_image);
   HDDNET_CHECK(in(val_fraction, 0, 0.9), "data.val_fraction must be in [0, 0.9], got ", val_fraction);
+  HDDNET_CHECK(in(large_rotation_fraction, 0, 1),
+               "data.large_rotation_fraction must be in [0, 1], got ", large_rotation_fraction);
   HDDNET_CHECK(max_images >= 0, "data.max_images must be >= 0, got ", max_images);
 }
 
@@ -74,8 +76,11 @@ std::string PairGeneratorOptions::ToText() const {
   std::ostringstream os;
   os << std::setprecision(17);
   os << "crop_size = " << crop_size << "\n"
-     << "max_rotation_deg = " << max_rotation_deg << "\n"
-     << "min_scale = " << min_scale << "\n"
+     << "max_rotation_deg = " << max_rotation_deg << "\n";
+  // Only when set, so that caches of configurations without it keep their key.
+  if (large_rotation_fraction > 0)
+    os << "large_rotation_fraction = " << large_rotation_fraction << "\n";
+  os << "min_scale = " << min_scale << "\n"
      << "max_scale = " << max_scale << "\n"
      << "max_skew = " << max_skew << "\n"
      << "max_perspective = " << max_perspective << "\n"
@@ -340,7 +345,12 @@ bool GeneratePair(const cv::Mat& image, const PairGeneratorOptions& o, bool illu
     // P maps centred destination coordinates to centred source coordinates.
     Homography p = {1, 0, 0, 0, 1, 0, 0, 0, 1};
     if (!illumination_only) {
-      const double ang = Uniform(rng, -o.max_rotation_deg, o.max_rotation_deg) * M_PI / 180.0;
+      // The extra draw only when enabled: the paper's configuration keeps its pairs.
+      const double max_rot =
+          o.large_rotation_fraction > 0 && Chance(rng, o.large_rotation_fraction)
+              ? 180.0
+              : o.max_rotation_deg;
+      const double ang = Uniform(rng, -max_rot, max_rot) * M_PI / 180.0;
       const double sc = Uniform(rng, o.min_scale, o.max_scale);
       const double sk = Uniform(rng, -o.max_skew, o.max_skew);
       const Homography rot = {std::cos(ang), -std::sin(ang), 0, std::sin(ang), std::cos(ang), 0, 0, 0, 1};

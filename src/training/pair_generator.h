@@ -25,6 +25,10 @@ struct PairGeneratorOptions {
   // gives Key.Net's wider ones). h = Skew * Scale * Rotation (* perspective), about
   // the crop centre, mapping destination to source.
   double max_rotation_deg = 30.0;
+  // Fraction of geometric pairs whose rotation is drawn from U(-180, 180) deg instead:
+  // real sequences rotate far more than +-30 deg (Oxford bark 120-150, boat 40-80), and
+  // a descriptor never shown it does not learn it. 0 = the paper.
+  double large_rotation_fraction = 0.0;
   double min_scale = 0.5;
   double max_scale = 2.0;
   double max_skew = 0.6;

@@ -52,6 +52,7 @@ void TrainerOptions::Visit(ConfigBinder& b) {
   PairGeneratorOptions& d = data;
   b.Bind("data.crop_size", &d.crop_size);
   b.Bind("data.max_rotation_deg", &d.max_rotation_deg);
+  b.Bind("data.large_rotation_fraction", &d.large_rotation_fraction);
   b.Bind("data.min_scale", &d.min_scale);
   b.Bind("data.max_scale", &d.max_scale);
   b.Bind("data.max_skew", &d.max_skew);

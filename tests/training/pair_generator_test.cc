@@ -87,6 +87,28 @@ TEST(PairGenerator, HomographiesAreInverse) {
   }
 }
 
+// Rotations stay within +-max_rotation_deg unless large_rotation_fraction sends some of
+// them to the full circle.
+TEST(PairGenerator, LargeRotationFractionWidensTheRotations) {
+  const cv::Mat img = TexturedImage(500, 400, 3);
+  auto max_abs_angle = [&](double fraction) {
+    PairGeneratorOptions o;
+    o.max_skew = 0;  // similarity: the angle is atan2(h10, h00)
+    o.large_rotation_fraction = fraction;
+    std::mt19937_64 rng(11);
+    double worst = 0;
+    for (int k = 0; k < 40; ++k) {
+      TrainingPair pair;
+      if (!GeneratePair(img, o, false, &rng, &pair)) continue;
+      const Homography& h = pair.dst_to_src;
+      worst = std::max(worst, std::abs(std::atan2(h[3], h[0])) * 180.0 / M_PI);
+    }
+    return worst;
+  };
+  EXPECT_LE(max_abs_angle(0.0), 30.0 + 1e-6);
+  EXPECT_GT(max_abs_angle(1.0), 90.0);
+}
+
 // The core correctness property: a point planted in the source crop is found in the
 // destination crop exactly where src_to_dst sends it.
 TEST(PairGenerator, PlantedPointsCorrespondExactly) {
