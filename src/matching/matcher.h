@@ -21,9 +21,11 @@ struct MatchingOptions {
   double max_distance = -1;
   // Threads; -1 = all cores.
   int num_threads = -1;
-  // Rows (and columns) per matrix-product block. Only memory and speed depend on
-  // it, never the result: ties are always broken towards the smaller index.
-  int block_size = 1024;
+  // Rows of image 1 per unit of work (one thread's strip) and columns of image 2 per
+  // cache block. Only memory and speed depend on it, never the result: every dot
+  // product is computed the same way wherever it falls, and ties are always broken
+  // towards the smaller index.
+  int block_size = 256;
 
   void Check() const;  // throws Error naming the bad option
 };
@@ -33,11 +35,31 @@ struct MatchingOptions {
 double DescriptorDistance(double dot);
 
 // Matches rows of d1 (image 1) to rows of d2 (image 2). Returns (index in d1,
-// index in d2) pairs sorted by the first index. Nearest neighbours come from
-// blocked matrix products d1_block * d2_block^T (Eigen GEMM). Either input empty
-// gives no matches; different descriptor dimensions throw Error.
+// index in d2) pairs sorted by the first index. Nearest neighbours come from a
+// blocked product d1 * d2^T fused with the best / second-best / column-best
+// reductions (SIMD, no N1 x N2 matrix stored). Either input empty gives no
+// matches; different descriptor dimensions throw Error. Ties: the smaller index of
+// image 2 is a row's nearest, the smaller index of image 1 a column's; a tie for
+// the best also makes the second best equal to it (the ratio test then rejects).
 std::vector<std::pair<uint32_t, uint32_t>> MatchDescriptors(const FeatureDescriptors& d1,
                                                             const FeatureDescriptors& d2,
                                                             const MatchingOptions& options);
+
+// The SIMD kernels, compiled for each target (the project builds without -march).
+// MatchDescriptors uses BestMatcherSimd(). Each dot product is a sum over k in
+// order, fused multiply-adds for AVX-512 and AVX2 (bit-identical to each other),
+// separate multiply and add for the generic SSE2 kernel (without -march), so that
+// kernel can differ from the others in the last bit of a dot product (and so,
+// rarely, in a match).
+enum class MatcherSimd { kGeneric, kAvx2, kAvx512 };
+const char* MatcherSimdName(MatcherSimd simd);
+bool MatcherSimdSupported(MatcherSimd simd);  // by this CPU (and OS)
+MatcherSimd BestMatcherSimd();
+// MatchDescriptors with the given kernel (tests, benchmarks); throws Error if this CPU
+// cannot run it.
+std::vector<std::pair<uint32_t, uint32_t>> MatchDescriptors(const FeatureDescriptors& d1,
+                                                            const FeatureDescriptors& d2,
+                                                            const MatchingOptions& options,
+                                                            MatcherSimd simd);
 
 }  // namespace hddnet
