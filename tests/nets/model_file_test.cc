@@ -122,5 +122,25 @@ TEST(ModelFile, RejectsTensorsThatDoNotMatchTheConfiguration) {
   ExpectErrorContaining(path, "does not match its configuration");
 }
 
+// The model the extractor loads by default (models/hddnet_default.hddnet, committed):
+// valid, trained in every part, and saying what it was trained on and under which terms.
+TEST(ShippedModel, DefaultModelIsTrainedAndNamesItsDataAndLicence) {
+  const std::string path = FindDefaultModelFile(kDefaultModelFileName);
+  if (path.empty()) GTEST_SKIP() << "no default model in this checkout";
+  ModelFileInfo info;
+  HDDNet model = LoadModelFile(path, &info);
+  EXPECT_TRUE(info.IsTrained()) << path;
+  EXPECT_EQ(info.UntrainedParts(), "") << path;
+  EXPECT_GT(std::stoll(info.metadata.at("training_steps")), 0);
+  EXPECT_FALSE(info.metadata["training_data"].empty());
+  EXPECT_NE(info.metadata["licence"].find("non-commercial"), std::string::npos);
+  torch::NoGradGuard g;
+  model->eval();
+  auto x = testing::SmoothNoise(64, 64, 3);
+  auto score = model->detector->forward(x);
+  EXPECT_TRUE(torch::isfinite(score).all().item<bool>());
+  EXPECT_GT(score.max().item<float>(), 0.f);  // a trained detector responds to texture
+}
+
 }  // namespace
 }  // namespace hddnet::nets
