@@ -41,6 +41,15 @@ std::string BlobImage() {
   return path;
 }
 
+// The blob model, explicitly allowed although untrained.
+HDDNetMethodOptions BlobModelOptions() {
+  HDDNetMethodOptions options;
+  options.model_path = ModelPath();
+  options.allow_untrained_model = true;
+  options.num_threads = 2;
+  return options;
+}
+
 TEST(HDDNetMethod, RefusesAnUntrainedModelUnlessAllowed) {
   ASSERT_TRUE(HaveHDDNetMethod());
   HDDNetMethodOptions options;
@@ -54,11 +63,7 @@ TEST(HDDNetMethod, RefusesAnUntrainedModelUnlessAllowed) {
 }
 
 TEST(HDDNetMethod, ExtractsLabelledFeaturesInColmapConvention) {
-  fs::create_directories(kTmp);
-  HDDNetMethodOptions options;
-  options.model_path = ModelPath();
-  options.allow_untrained_model = true;
-  options.num_threads = 2;
+  HDDNetMethodOptions options = BlobModelOptions();
   auto method = CreateHDDNetMethod(options);
   EXPECT_EQ(method->name(), "hddnet-UNTRAINED");  // never passes for HDD-Net's numbers
   EXPECT_NE(method->description().find("UNTRAINED"), std::string::npos);
@@ -86,11 +91,7 @@ TEST(HDDNetMethod, ExtractsLabelledFeaturesInColmapConvention) {
 // With the budgets declared, each image runs the networks once for all of them; the
 // features must be those of one extraction per budget, in any request order.
 TEST(HDDNetMethod, DeclaredBudgetsShareOneExtractionWithTheSameResult) {
-  fs::create_directories(kTmp);
-  HDDNetMethodOptions options;
-  options.model_path = ModelPath();
-  options.allow_untrained_model = true;
-  options.num_threads = 2;
+  HDDNetMethodOptions options = BlobModelOptions();
   auto single = CreateHDDNetMethod(options);
   options.budgets = {2, 50};
   auto shared = CreateHDDNetMethod(options);
