@@ -19,9 +19,10 @@
 // size or the thread count. The kernels are written with GCC vector extensions and compiled
 // three times (AVX-512, AVX2 + FMA, baseline SSE2; off x86 only the generic one) inside
 // functions with target attributes, because the project builds without -march;
-// MatchDescriptors picks the widest one the CPU runs. AVX-512 and AVX2 both fuse the multiply-add (-ffp-contract=fast, see CMakeLists), so
-// they give bit-identical dot products; the SSE2 kernel rounds the product separately
-// (unless the whole project is built with FMA enabled, e.g. -march=native).
+// MatchDescriptors picks the widest one the CPU runs. AVX-512 and AVX2 both fuse the
+// multiply-add (-ffp-contract=fast, see CMakeLists), so they give bit-identical dot
+// products; the SSE2 kernel rounds the product separately (unless the whole project is
+// built with FMA enabled, e.g. -march=native).
 
 namespace hddnet {
 namespace {
@@ -278,7 +279,6 @@ void PackPanels(const FeatureDescriptors& d2, int panel, std::vector<float>* pac
 }
 
 struct Kernel {
-  MatcherSimd simd;
   int rows, panel, lanes;
   void (*strip)(const Problem&, int64_t, int64_t, Scratch*, Nearest*);
 };
@@ -287,15 +287,14 @@ Kernel GetKernel(MatcherSimd simd) {
   switch (simd) {
 #ifdef HDDNET_MATCHER_X86
     case MatcherSimd::kAvx512:
-      return {simd, ShapeAvx512::kRows, ShapeAvx512::kPanel, ShapeAvx512::kLanes, StripAvx512};
+      return {ShapeAvx512::kRows, ShapeAvx512::kPanel, ShapeAvx512::kLanes, StripAvx512};
     case MatcherSimd::kAvx2:
-      return {simd, ShapeAvx2::kRows, ShapeAvx2::kPanel, ShapeAvx2::kLanes, StripAvx2};
+      return {ShapeAvx2::kRows, ShapeAvx2::kPanel, ShapeAvx2::kLanes, StripAvx2};
 #endif
     default:
       break;
   }
-  return {MatcherSimd::kGeneric, ShapeGeneric::kRows, ShapeGeneric::kPanel, ShapeGeneric::kLanes,
-          StripGeneric};
+  return {ShapeGeneric::kRows, ShapeGeneric::kPanel, ShapeGeneric::kLanes, StripGeneric};
 }
 
 }  // namespace

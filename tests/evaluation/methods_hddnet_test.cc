@@ -82,7 +82,7 @@ TEST(HDDNetMethod, ExtractsLabelledFeaturesInColmapConvention) {
   for (const auto& kp : k) best = std::min(best, std::hypot(kp.x - 40.5, kp.y - 30.5));
   EXPECT_LT(best, 1.0);
 
-  // Another budget gets its own extractor: at most 2 keypoints.
+  // Another budget is extracted as such: at most 2 keypoints.
   method->Extract(image, 2, &k, &d);
   EXPECT_LE(k.size(), 2u);
   EXPECT_FALSE(k.empty());
