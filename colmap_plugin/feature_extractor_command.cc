@@ -53,6 +53,9 @@ int RunFeatureExtractor(int argc, char** argv) {
   opts.AddBool("HDDNetExtraction.describe_each_level", &e.describe_each_level,
                "describe keypoints on their own level (1, the release) or all on the input "
                "image's map (0: one descriptor pass, ~4x cheaper)");
+  opts.AddBool("HDDNetExtraction.subpixel_refinement", &e.subpixel_refinement,
+               "sub-pixel keypoints from a quadratic fit of the score map (0: integer "
+               "pixels of each level, the release)");
   opts.Add("HDDNetExtraction.nms_size", &e.nms_size, "non-maximum suppression window (odd, px)");
   opts.Add("HDDNetExtraction.border_size", &e.border_size, "border without keypoints (px)");
   opts.AddBool("HDDNetExtraction.allow_untrained_model", &e.allow_untrained_model,

@@ -89,6 +89,10 @@ int RunHomography(int argc, char** argv) {
        "accept a model with random weights (its results are labelled hddnet-UNTRAINED)")
       ("single_scale", po::value(&hddnet_options.single_scale)->default_value(false),
        "HDD-Net on the input scale only")
+      ("subpixel_refinement",
+       po::value(&hddnet_options.subpixel_refinement)->default_value(true),
+       "HDD-Net keypoints refined to sub-pixel positions on the score map (0: integer "
+       "pixels of each pyramid level, the release)")
       ("colmap", po::value(&colmap_options.colmap_executable)->default_value("colmap"),
        "COLMAP executable")
       ("root_sift", po::value(&opencv_options.root_sift)->default_value(false),

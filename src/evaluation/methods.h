@@ -61,6 +61,7 @@ struct HDDNetMethodOptions {
   int num_threads = -1;
   bool allow_untrained_model = false;  // random weights: smoke tests only
   bool single_scale = false;
+  bool subpixel_refinement = true;  // HDDNetExtractionOptions::subpixel_refinement
   // Budgets the evaluation will ask for: each image is extracted once for all of them
   // (FeatureExtractor::ExtractBudgets) instead of once per budget.
   std::vector<int> budgets;

@@ -23,6 +23,7 @@ class HDDNetMethod : public LocalFeatureMethod {
       o.num_threads = options_.num_threads;
       o.allow_untrained_model = options_.allow_untrained_model;
       o.single_scale = options_.single_scale;
+      o.subpixel_refinement = options_.subpixel_refinement;
       o.Check();
       extractor_ = FeatureExtractor::Create(o);
     } catch (const Error& e) {
@@ -39,7 +40,8 @@ class HDDNetMethod : public LocalFeatureMethod {
     const nets::ModelFileInfo& info = extractor_->model_info();
     return Msg("HDD-Net FeatureExtractor, model '", info.path, "' (hash ", info.hash, ", ",
                info.IsTrained() ? "trained" : "UNTRAINED: random weights", "), descriptor ",
-               extractor_->descriptor_type(), options_.single_scale ? ", single scale" : "");
+               extractor_->descriptor_type(), options_.single_scale ? ", single scale" : "",
+               options_.subpixel_refinement ? ", sub-pixel keypoints" : ", integer keypoints");
   }
 
   // The per-level quotas depend on the budget, so the top 100 of a 1000-point extraction

@@ -40,7 +40,8 @@ std::string HDDNetExtractionOptions::FeatureAffectingText() const {
      << ";pyramid_factor=" << pyramid_factor << ";num_levels_down=" << num_levels_down
      << ";num_levels_up=" << num_levels_up << ";single_scale=" << single_scale
      << ";nms_size=" << nms_size << ";border_size=" << border_size
-     << ";describe_each_level=" << describe_each_level;
+     << ";describe_each_level=" << describe_each_level
+     << ";subpixel_refinement=" << subpixel_refinement;
   return os.str();
 }
 
@@ -124,6 +125,8 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       auto score = model_->detector->forward(inputs[l]).to(torch::kCPU).contiguous();
       cv::Mat smap(levels[l].image.rows, levels[l].image.cols, CV_32FC1, score.data_ptr<float>());
       peaks[l] = FindLocalMaxima(smap, options_.nms_size, options_.border_size);
+      // Refined first, so the mask sees the position the keypoint gets.
+      if (options_.subpixel_refinement) RefinePeaks(smap, &peaks[l]);
       if (!mask.empty()) FilterMasked(levels[l], mask, &peaks[l]);
       counts[l] = peaks[l].size();
     }
@@ -148,8 +151,8 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       auto pts = torch::empty({1, take_max[l], 2});
       auto acc = pts.accessor<float, 3>();
       for (int i = 0; i < take_max[l]; ++i) {
-        acc[0][i][0] = static_cast<float>((peaks[l][i].x + 0.5) * rx - 0.5);
-        acc[0][i][1] = static_cast<float>((peaks[l][i].y + 0.5) * ry - 0.5);
+        acc[0][i][0] = static_cast<float>((peaks[l][i].x + peaks[l][i].dx + 0.5) * rx - 0.5);
+        acc[0][i][1] = static_cast<float>((peaks[l][i].y + peaks[l][i].dy + 0.5) * ry - 0.5);
       }
       torch::Tensor dense;
       if (dl != base) {
@@ -176,8 +179,8 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
           FeatureKeypoint kp;
           // Pixel (u, v) of a level covers [u, u+1) x sx original pixels: its centre in
           // COLMAP's convention is (u + 0.5) * sx.
-          kp.x = static_cast<float>((p.x + 0.5) * levels[l].sx);
-          kp.y = static_cast<float>((p.y + 0.5) * levels[l].sy);
+          kp.x = static_cast<float>((p.x + p.dx + 0.5) * levels[l].sx);
+          kp.y = static_cast<float>((p.y + p.dy + 0.5) * levels[l].sy);
           kp.scale = static_cast<float>(std::sqrt(levels[l].sx * levels[l].sy));
           kp.score = p.score;
           kp.level = static_cast<int>(l);
@@ -282,8 +285,8 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
   static void FilterMasked(const Level& level, const cv::Mat& mask, std::vector<ScorePeak>* peaks) {
     std::vector<ScorePeak> kept;
     for (const auto& p : *peaks) {
-      const int x = std::min(mask.cols - 1, static_cast<int>((p.x + 0.5) * level.sx));
-      const int y = std::min(mask.rows - 1, static_cast<int>((p.y + 0.5) * level.sy));
+      const int x = std::min(mask.cols - 1, static_cast<int>((p.x + p.dx + 0.5) * level.sx));
+      const int y = std::min(mask.rows - 1, static_cast<int>((p.y + p.dy + 0.5) * level.sy));
       if (mask.at<uint8_t>(y, x) != 0) kept.push_back(p);
     }
     peaks->swap(kept);

@@ -36,6 +36,10 @@ struct HDDNetExtractionOptions {
   // keypoint there: one descriptor pass instead of one per level (~4x less work with
   // the default pyramid); its accuracy cost is measured with eval/.
   bool describe_each_level = true;
+  // Sub-pixel keypoint positions from a quadratic fit of the score map around each
+  // maximum (RefinePeaks). The release keeps integer level pixels; its effect on
+  // accuracy is measured with eval/ (models/README.md).
+  bool subpixel_refinement = true;
   int nms_size = 15;     // odd, window side in pixels of each level
   int border_size = 15;  // pixels of each level's border without keypoints
   // Refuse models with random weights unless this is set (tests, smoke runs).

@@ -29,6 +29,27 @@ std::vector<ScorePeak> FindLocalMaxima(const cv::Mat& score, int nms_size, int b
   return peaks;
 }
 
+void RefinePeaks(const cv::Mat& score, std::vector<ScorePeak>* peaks) {
+  HDDNET_CHECK(score.type() == CV_32FC1, "RefinePeaks: score map must be CV_32FC1");
+  for (auto& p : *peaks) {
+    p.dx = p.dy = 0;
+    if (p.x < 1 || p.y < 1 || p.x >= score.cols - 1 || p.y >= score.rows - 1) continue;
+    auto s = [&](int dx, int dy) { return static_cast<double>(score.at<float>(p.y + dy, p.x + dx)); };
+    const double gx = 0.5 * (s(1, 0) - s(-1, 0)), gy = 0.5 * (s(0, 1) - s(0, -1));
+    const double hxx = s(1, 0) - 2 * s(0, 0) + s(-1, 0);
+    const double hyy = s(0, 1) - 2 * s(0, 0) + s(0, -1);
+    const double hxy = 0.25 * (s(1, 1) - s(1, -1) - s(-1, 1) + s(-1, -1));
+    const double det = hxx * hyy - hxy * hxy;
+    // A maximum needs a negative-definite Hessian.
+    if (!(hxx < 0 && det > 1e-12 * (hxx * hxx + hyy * hyy))) continue;
+    // offset = -H^-1 g
+    const double ox = -(hyy * gx - hxy * gy) / det, oy = -(hxx * gy - hxy * gx) / det;
+    if (!std::isfinite(ox) || !std::isfinite(oy)) continue;
+    p.dx = static_cast<float>(std::clamp(ox, -0.5, 0.5));
+    p.dy = static_cast<float>(std::clamp(oy, -0.5, 0.5));
+  }
+}
+
 std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas) {
   double total = 0;
   for (double a : level_areas) total += a;

@@ -10,12 +10,23 @@ namespace hddnet {
 struct ScorePeak {
   int x = 0, y = 0;  // pixel indices of the level (OpenCV convention)
   float score = 0;
+  // Sub-pixel offset of the peak from (x, y) in level pixels, each in [-0.5, 0.5]
+  // (0 unless RefinePeaks ran).
+  float dx = 0, dy = 0;
 };
 
 // Pixels that equal the maximum of their nms_size x nms_size neighbourhood (ties kept,
 // like scipy's maximum_filter), have score > 0 and lie at least `border` pixels from
 // every edge. Sorted by decreasing score, ties in raster order.
 std::vector<ScorePeak> FindLocalMaxima(const cv::Mat& score, int nms_size, int border);
+
+// Sets each peak's (dx, dy) to the maximum of the quadratic fitted to the score's 3x3
+// neighbourhood (central differences, as SIFT's keypoint interpolation): a peak found on
+// a coarse pyramid level is otherwise off by up to half a level pixel, which is 2.8
+// original pixels on the release pyramid's coarsest level. Peaks on the image edge, or
+// whose neighbourhood is not a strict maximum of the fit (flat, ridge, saddle), keep
+// (0, 0); offsets are clamped to half a pixel so a peak never leaves its own pixel.
+void RefinePeaks(const cv::Mat& score, std::vector<ScorePeak>* peaks);
 
 // quota_l = floor(num_points * area_l / sum(area)).
 std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas);

@@ -63,6 +63,7 @@ TEST(Extractor, RefusesUntrainedModelsByDefault) {
 TEST(Extractor, SingleScaleKeypointsUseColmapPixelConvention) {
   auto o = TestOptions();
   o.single_scale = true;
+  o.subpixel_refinement = false;  // integer pixels, to see the convention exactly
   auto ex = FeatureExtractor::Create(o);
   const cv::Mat img = BlobImage(160, 120, {{60, 50, 3}, {110, 70, 3}});
   FeatureKeypoints kps;
@@ -81,6 +82,31 @@ TEST(Extractor, SingleScaleKeypointsUseColmapPixelConvention) {
   }
   EXPECT_GE(kps[0].score, kps[1].score);
   for (Eigen::Index i = 0; i < desc.rows(); ++i) EXPECT_NEAR(desc.row(i).norm(), 1.f, 1e-4);
+}
+
+TEST(Extractor, SubpixelRefinementLocatesOffGridBlobs) {
+  const std::vector<std::pair<double, double>> centres{{60.3, 50.6}, {110.7, 70.2}};
+  const cv::Mat img = BlobImage(160, 120, {{60.3, 50.6, 3}, {110.7, 70.2, 3}});
+  for (bool refine : {false, true}) {
+    auto o = TestOptions();
+    o.single_scale = true;
+    o.subpixel_refinement = refine;
+    auto ex = FeatureExtractor::Create(o);
+    FeatureKeypoints kps;
+    FeatureDescriptors desc;
+    ex->Extract(img, cv::Mat(), &kps, &desc);
+    for (auto [x, y] : centres) {
+      const auto* k = Nearest(kps, x + 0.5, y + 0.5);
+      ASSERT_TRUE(k);
+      const double err = std::hypot(k->x - (x + 0.5), k->y - (y + 0.5));
+      // Integer pixels are off by (0.3, 0.4) and (0.3, 0.2) here.
+      if (refine) {
+        EXPECT_LT(err, 0.15) << x << "," << y;
+      } else {
+        EXPECT_GT(err, 0.3) << x << "," << y;
+      }
+    }
+  }
 }
 
 TEST(Extractor, MultiScaleKeypointsCarryTheirLevelScaleInOriginalPixels) {

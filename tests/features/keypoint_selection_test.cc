@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 namespace hddnet {
 namespace {
 
@@ -32,6 +34,71 @@ TEST(FindLocalMaxima, PlantedMaximaBorderAndSuppression) {
 
 TEST(FindLocalMaxima, ZeroMapHasNoPeaks) {
   EXPECT_TRUE(FindLocalMaxima(cv::Mat::zeros(50, 50, CV_32FC1), 15, 0).empty());
+}
+
+// Score map of a function around a sub-pixel centre, with the peak's pixel found by NMS.
+ScorePeak PeakOf(const cv::Mat& s) {
+  const auto p = FindLocalMaxima(s, 3, 1);
+  EXPECT_FALSE(p.empty());
+  return p.empty() ? ScorePeak{} : p[0];
+}
+
+TEST(RefinePeaks, RecoversThePeakOfAnAnisotropicQuadratic) {
+  // Rotated (cross-term) paraboloid, peak at (30.3, 20.7): the fit is exact.
+  const double cx = 30.3, cy = 20.7;
+  cv::Mat s(40, 50, CV_32FC1);
+  for (int y = 0; y < s.rows; ++y)
+    for (int x = 0; x < s.cols; ++x) {
+      const double u = x - cx, v = y - cy;
+      s.at<float>(y, x) = static_cast<float>(1000 - 3 * u * u - 1 * v * v - 1.5 * u * v);
+    }
+  std::vector<ScorePeak> p{PeakOf(s)};
+  ASSERT_EQ(p[0].x, 30);
+  ASSERT_EQ(p[0].y, 21);
+  RefinePeaks(s, &p);
+  EXPECT_NEAR(p[0].x + p[0].dx, cx, 1e-3);
+  EXPECT_NEAR(p[0].y + p[0].dy, cy, 1e-3);
+}
+
+TEST(RefinePeaks, GaussianBlobWithinATenthOfAPixel) {
+  for (double cx : {10.0, 10.25, 10.49, 9.6}) {
+    const double cy = 12.0 + (cx - 10.0) * 0.5;
+    cv::Mat s(25, 25, CV_32FC1);
+    for (int y = 0; y < s.rows; ++y)
+      for (int x = 0; x < s.cols; ++x)
+        s.at<float>(y, x) = static_cast<float>(
+            std::exp(-((x - cx) * (x - cx) + (y - cy) * (y - cy)) / (2 * 1.5 * 1.5)));
+    std::vector<ScorePeak> p{PeakOf(s)};
+    RefinePeaks(s, &p);
+    EXPECT_NEAR(p[0].x + p[0].dx, cx, 0.1) << cx;
+    EXPECT_NEAR(p[0].y + p[0].dy, cy, 0.1) << cx;
+    EXPECT_LE(std::abs(p[0].dx), 0.5f);
+    EXPECT_LE(std::abs(p[0].dy), 0.5f);
+  }
+}
+
+TEST(RefinePeaks, FlatRidgeAndEdgePeaksStayPut) {
+  // Plateau: no strict maximum of the fit.
+  cv::Mat flat(20, 20, CV_32FC1, cv::Scalar(1.f));
+  std::vector<ScorePeak> p{{10, 10, 1.f, 0.3f, 0.3f}};
+  RefinePeaks(flat, &p);
+  EXPECT_EQ(p[0].dx, 0.f);
+  EXPECT_EQ(p[0].dy, 0.f);
+  // Ridge along x: curvature in y only, so the fit has no unique maximum.
+  cv::Mat ridge(20, 20, CV_32FC1);
+  for (int y = 0; y < 20; ++y)
+    for (int x = 0; x < 20; ++x) ridge.at<float>(y, x) = static_cast<float>(10 - (y - 10.2) * (y - 10.2));
+  p = {{10, 10, 1.f}};
+  RefinePeaks(ridge, &p);
+  EXPECT_EQ(p[0].dx, 0.f);
+  EXPECT_EQ(p[0].dy, 0.f);
+  // A peak on the edge has no 3x3 neighbourhood.
+  cv::Mat edge = cv::Mat::zeros(20, 20, CV_32FC1);
+  edge.at<float>(0, 5) = 1.f;
+  edge.at<float>(0, 6) = 0.5f;
+  p = {{5, 0, 1.f}};
+  RefinePeaks(edge, &p);
+  EXPECT_EQ(p[0].dx, 0.f);
 }
 
 TEST(PointsPerLevel, ProportionalToArea) {
