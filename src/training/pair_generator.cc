@@ -69,6 +69,9 @@ void PairGeneratorOptions::Check() const {
   HDDNET_CHECK(in(val_fraction, 0, 0.9), "data.val_fraction must be in [0, 0.9], got ", val_fraction);
   HDDNET_CHECK(in(large_rotation_fraction, 0, 1),
                "data.large_rotation_fraction must be in [0, 1], got ", large_rotation_fraction);
+  HDDNET_CHECK(in(blur_prob, 0, 1), "data.blur_prob must be in [0, 1], got ", blur_prob);
+  HDDNET_CHECK(in(max_blur_sigma, 0.5, 16), "data.max_blur_sigma must be in [0.5, 16], got ",
+               max_blur_sigma);
   HDDNET_CHECK(max_images >= 0, "data.max_images must be >= 0, got ", max_images);
 }
 
@@ -97,7 +100,11 @@ std::string PairGeneratorOptions::ToText() const {
      << "max_hue = " << max_hue << "\n"
      << "max_gamma = " << max_gamma << "\n"
      << "max_shading = " << max_shading << "\n"
-     << "max_noise_sigma = " << max_noise_sigma << "\n"
+     << "max_noise_sigma = " << max_noise_sigma << "\n";
+  if (blur_prob > 0)  // as large_rotation_fraction: absent from older caches' keys
+    os << "blur_prob = " << blur_prob << "\n"
+       << "max_blur_sigma = " << max_blur_sigma << "\n";
+  os
      << "texture_gradient = " << texture_gradient << "\n"
      << "min_textured_fraction = " << min_textured_fraction << "\n"
      << "max_attempts = " << max_attempts << "\n"
@@ -297,6 +304,11 @@ cv::Mat Photometric(const cv::Mat& bgr_u8, const PairGeneratorOptions& o, bool s
       }
     }
     gray = gray.mul(field);
+  }
+  // Drawn only when enabled, so pairs without blur keep their random sequence.
+  if (o.blur_prob > 0 && Chance(rng, o.blur_prob)) {
+    const double sigma = Uniform(rng, 0.5, o.max_blur_sigma);
+    cv::GaussianBlur(gray, gray, cv::Size(), sigma, sigma, cv::BORDER_REFLECT);
   }
   if (o.max_noise_sigma > 0 && Chance(rng, p)) {
     cv::Mat noise(gray.size(), CV_32F);

@@ -71,6 +71,8 @@ void TrainerOptions::Visit(ConfigBinder& b) {
   b.Bind("data.max_gamma", &d.max_gamma);
   b.Bind("data.max_shading", &d.max_shading);
   b.Bind("data.max_noise_sigma", &d.max_noise_sigma);
+  b.Bind("data.blur_prob", &d.blur_prob);
+  b.Bind("data.max_blur_sigma", &d.max_blur_sigma);
   b.Bind("data.texture_gradient", &d.texture_gradient);
   b.Bind("data.min_textured_fraction", &d.min_textured_fraction);
   b.Bind("data.max_attempts", &d.max_attempts);

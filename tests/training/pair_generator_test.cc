@@ -209,6 +209,41 @@ TEST(PairGenerator, IlluminationPairsHaveIdentityGeometryAndChangedIntensity) {
   EXPECT_GT(cv::norm(pair.src, pair.dst, cv::NORM_L1) / pair.src.total(), 2.0);
 }
 
+// blur_prob = 1 defocuses every destination (less gradient energy than its source);
+// blur_prob = 0 leaves the options text, and so the cache key, as it was.
+TEST(PairGenerator, BlurAugmentationDefocusesTheDestination) {
+  const cv::Mat img = TexturedImage(500, 400, 5);
+  auto gradient_ratio = [&](double blur_prob) {
+    PairGeneratorOptions o;
+    o.max_rotation_deg = 0;  // identity geometry: src and dst show the same pixels
+    o.min_scale = o.max_scale = 1.0;
+    o.max_skew = 0;
+    o.photometric_prob = 0;  // no other change either
+    o.blur_prob = blur_prob;
+    o.max_blur_sigma = 2.0;
+    o.min_textured_fraction = 0.01;
+    std::mt19937_64 rng(3);
+    TrainingPair pair;
+    EXPECT_TRUE(GeneratePair(img, o, false, &rng, &pair));
+    auto energy = [](const cv::Mat& g) {
+      cv::Mat f, gx;
+      g.convertTo(f, CV_32F);
+      cv::Sobel(f, gx, CV_32F, 1, 0);
+      return cv::norm(gx, cv::NORM_L1);
+    };
+    return energy(pair.dst) / energy(pair.src);
+  };
+  EXPECT_GT(gradient_ratio(0.0), 0.95);
+  EXPECT_LT(gradient_ratio(1.0), 0.8);
+  PairGeneratorOptions o;
+  const std::string plain = o.ToText();
+  EXPECT_EQ(plain.find("blur"), std::string::npos);
+  o.blur_prob = 0.3;
+  EXPECT_NE(o.ToText().find("blur_prob = "), std::string::npos);
+  o.blur_prob = 1.5;
+  EXPECT_THROW(o.Check(), Error);
+}
+
 TEST(PairGenerator, RejectsTexturelessAndTooSmallImages) {
   PairGeneratorOptions o;
   std::mt19937_64 rng(1);
