@@ -57,7 +57,8 @@ struct PairGeneratorOptions {
   double max_gamma = 2.0;           // gamma ~ log-uniform in [1/max, max]
   double max_shading = 0.5;         // smooth multiplicative field exp(+-max_shading)
   double max_noise_sigma = 3.0;     // additive Gaussian noise, grey levels
-  // Defocus on the destination: with probability blur_prob (independent of
+  // Defocus on the destination, part of the photometric change (so only with
+  // photometric = true): with probability blur_prob (independent of
   // photometric_prob), a Gaussian blur of sigma ~ U(0.5, max_blur_sigma) pixels before
   // the noise. Oxford's blur sequences (bikes, trees) are where the model trails SIFT
   // most; 0 = none, as in the paper and Key.Net.
