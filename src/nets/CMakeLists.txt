@@ -1,5 +1,6 @@
 add_library(hddnet_nets STATIC
   model_config.cc
+  batch_norm_relu.cc
   layers.cc
   keynet.cc
   descriptor.cc

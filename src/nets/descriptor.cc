@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "nets/batch_norm_relu.h"
 #include "nets/handcrafted_cpu.h"
 #include "nets/keynet.h"
 #include "nets/layers.h"
@@ -234,7 +235,7 @@ torch::Tensor HybridDescriptorImpl::HandcraftedFeaturesGeneric(const torch::Tens
 torch::Tensor HybridDescriptorImpl::Level(const torch::Tensor& image, int level) {
   auto x = PyramidLevel(image, level, config_.level_factor, config_.level_sigma);
   x = LocalNorm(x, config_.local_norm_size, config_.local_norm_clip);
-  auto hc = torch::relu(hc_bn_->forward(HandcraftedFeatures(x)));
+  auto hc = BatchNormRelu(HandcraftedFeatures(x), *hc_bn_, /*relu=*/true);
   // Channels-last convolutions are 1.1-2x faster on this CPU (oneDNN's blocked layout).
   return trunk_->forward(torch::cat({x, hc}, 1).contiguous(torch::MemoryFormat::ChannelsLast));
 }

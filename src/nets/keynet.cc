@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "nets/batch_norm_relu.h"
 #include "nets/detector_cpu.h"
 #include "nets/layers.h"
 
@@ -106,7 +107,7 @@ torch::Tensor KeyNetImpl::forward(const torch::Tensor& image) {
     for (const auto& block : *blocks_) f = block->as<ConvBlockImpl>()->forward(f);
     levels.push_back(ResizeBilinear(f, h, w));
   }
-  auto y = final_bn_->forward(torch::cat(levels, 1));
+  auto y = BatchNormRelu(torch::cat(levels, 1), *final_bn_, /*relu=*/false);
   if (!torch::GradMode::is_enabled() && y.device().is_cpu() && y.scalar_type() == torch::kFloat32)
     return torch::relu(Conv2dSingleOutputCpu(y, last_conv_->weight, last_conv_->bias));
   return torch::relu(last_conv_->forward(y));

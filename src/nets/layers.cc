@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "nets/batch_norm_relu.h"
+
 namespace hddnet::nets {
 
 namespace F = torch::nn::functional;
@@ -22,9 +24,8 @@ ConvBlockImpl::ConvBlockImpl(const Options& o) : options_(o) {
 torch::Tensor ConvBlockImpl::forward(const torch::Tensor& x) {
   const int pad = options_.kernel / 2;
   torch::Tensor y = torch::conv2d(x, weight_, bias_, options_.stride, pad);
-  if (bn_ && !folded_) y = bn_->forward(y);
-  if (options_.relu) y = torch::relu(y);
-  return y;
+  if (bn_ && !folded_) return BatchNormRelu(y, *bn_, options_.relu);
+  return options_.relu ? torch::relu(y) : y;
 }
 
 bool ConvBlockImpl::Fold() {
@@ -67,8 +68,11 @@ torch::Tensor GaussianBlur(const torch::Tensor& x, double sigma) {
   return torch::conv2d(y, kh, {}, 1, torch::IntArrayRef{0, radius}, 1, c);
 }
 
-torch::Tensor ResizeBilinear(const torch::Tensor& x, int64_t h, int64_t w) {
-  if (x.size(2) == h && x.size(3) == w) return x;
+torch::Tensor ResizeBilinear(const torch::Tensor& x_in, int64_t h, int64_t w) {
+  if (x_in.size(2) == h && x_in.size(3) == w) return x_in;
+  // bfloat16 (training under autocast) resizes in float: LibTorch 1.13's bf16 bilinear
+  // backward on the CPU is ~8x slower than float's.
+  const auto x = x_in.scalar_type() == torch::kBFloat16 ? x_in.to(torch::kFloat32) : x_in;
   return F::interpolate(x, F::InterpolateFuncOptions()
                                .size(std::vector<int64_t>{h, w})
                                .mode(torch::kBilinear)
