@@ -1,6 +1,7 @@
 #include "nets/handcrafted_cpu.h"
 
 #include <ATen/Parallel.h>
+#include <immintrin.h>
 
 #include <algorithm>
 #include <vector>
@@ -34,6 +35,101 @@ void FilterRow(const float* img, int64_t h, int64_t w, int64_t y, const float* f
   }
 }
 
+// The same responses, register-blocked for AVX-512: 8 filters x 32 pixels of
+// accumulators stay in registers over all taps, so each tap costs 2 loads and 16 FMAs
+// (the loop above streams the 80 x W response rows through the cache for every tap).
+// resp has row stride `rs` (W rounded up to 32). `rows` holds the ks input rows around y,
+// each zero-padded by `pad` on the left and up to rs + ks on the right; `live` marks the
+// taps that are non-zero in at least one filter (the circular mask's corners are not).
+constexpr int kFilterBlock = 8;
+constexpr int kPixelBlock = 32;
+
+__attribute__((target("avx512f")))
+void FilterRowBlocked(const float* const* rows, const float* filters, int nk, int ks, const uint8_t* live,
+                      int64_t rs, float* resp) {
+  for (int k0 = 0; k0 < nk; k0 += kFilterBlock) {
+    for (int64_t x0 = 0; x0 < rs; x0 += kPixelBlock) {
+      __m512 acc[kFilterBlock][2];
+      for (int f = 0; f < kFilterBlock; ++f) acc[f][0] = acc[f][1] = _mm512_setzero_ps();
+      for (int dy = 0; dy < ks; ++dy) {
+        const float* row = rows[dy];
+        if (!row) continue;  // outside the image: zero
+        for (int dx = 0; dx < ks; ++dx) {
+          if (!live[dy * ks + dx]) continue;
+          const __m512 v0 = _mm512_loadu_ps(row + x0 + dx);
+          const __m512 v1 = _mm512_loadu_ps(row + x0 + dx + 16);
+          const float* c = filters + static_cast<int64_t>(k0) * ks * ks + dy * ks + dx;
+          for (int f = 0; f < kFilterBlock; ++f) {
+            const __m512 cf = _mm512_set1_ps(c[f * ks * ks]);
+            acc[f][0] = _mm512_fmadd_ps(cf, v0, acc[f][0]);
+            acc[f][1] = _mm512_fmadd_ps(cf, v1, acc[f][1]);
+          }
+        }
+      }
+      for (int f = 0; f < kFilterBlock; ++f) {
+        float* out = resp + (k0 + f) * rs + x0;
+        _mm512_storeu_ps(out, acc[f][0]);
+        _mm512_storeu_ps(out + 16, acc[f][1]);
+      }
+    }
+  }
+}
+
+// Release pooling of one group (rows f_0..f_p-1, then the orthogonal o_0..o_p-1, stride
+// rs): the max over its rotations of f, o f and f^2, relu(max f) and relu(-min f). Loops
+// run along the row so that they vectorise; `tmp` holds the running min.
+__attribute__((target_clones("avx512f", "avx2", "default")))
+void PoolReleaseGroup(const float* resp, int p, int64_t rs, int64_t w, float* __restrict o_f,
+                      float* __restrict o_gf, float* __restrict o_f2, float* __restrict o_pos,
+                      float* __restrict o_neg, float* __restrict tmp) {
+  const float* f0 = resp;
+  const float* g0 = resp + p * rs;
+  for (int64_t x = 0; x < w; ++x) {
+    o_f[x] = tmp[x] = f0[x];
+    o_gf[x] = g0[x] * f0[x];
+    o_f2[x] = f0[x] * f0[x];
+  }
+  for (int r = 1; r < p; ++r) {
+    const float* fr = resp + r * rs;
+    const float* gr = resp + (p + r) * rs;
+    for (int64_t x = 0; x < w; ++x) {
+      const float f = fr[x];
+      o_f[x] = std::max(o_f[x], f);
+      tmp[x] = std::min(tmp[x], f);
+      o_gf[x] = std::max(o_gf[x], gr[x] * f);
+      o_f2[x] = std::max(o_f2[x], f * f);
+    }
+  }
+  // max relu(f) = relu(max f); max relu(-f) = relu(-min f).
+  for (int64_t x = 0; x < w; ++x) {
+    o_pos[x] = std::max(o_f[x], 0.f);
+    o_neg[x] = std::max(-tmp[x], 0.f);
+  }
+}
+
+// Paper pooling: max and min over the n (cyclically neighbouring) response rows.
+__attribute__((target_clones("avx512f", "avx2", "default")))
+void PoolPaper(const float* const* src, int n, int64_t w, float* __restrict o_h, float* __restrict o_pos,
+               float* __restrict o_neg, float* __restrict tmp) {
+  for (int64_t x = 0; x < w; ++x) o_h[x] = tmp[x] = src[0][x];
+  for (int i = 1; i < n; ++i) {
+    const float* r = src[i];
+    for (int64_t x = 0; x < w; ++x) {
+      o_h[x] = std::max(o_h[x], r[x]);
+      tmp[x] = std::min(tmp[x], r[x]);
+    }
+  }
+  for (int64_t x = 0; x < w; ++x) {
+    o_pos[x] = std::max(o_h[x], 0.f);
+    o_neg[x] = std::max(-tmp[x], 0.f);
+  }
+}
+
+bool UseBlockedKernel(int nk) {
+  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  return avx512 && nk % kFilterBlock == 0;
+}
+
 }  // namespace
 
 torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x_in, const torch::Tensor& filters_in,
@@ -49,56 +145,56 @@ torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x_in, const torch::Ten
   const float* fp = filters.data_ptr<float>();
   float* op = out.data_ptr<float>();
   const bool release = c.variant == DescriptorVariant::kRelease;
+  const bool blocked = UseBlockedKernel(nk);
+  // Taps that are non-zero in some filter (the circular mask zeroes the corners).
+  std::vector<uint8_t> live(ks * ks, 0);
+  for (int k = 0; k < nk; ++k)
+    for (int t = 0; t < ks * ks; ++t) live[t] |= fp[k * ks * ks + t] != 0.f;
+  const int pad = ks / 2;
+  // Response row stride: W, or W rounded up to the blocked kernel's pixel block.
+  const int64_t rs = blocked ? (w + kPixelBlock - 1) / kPixelBlock * kPixelBlock : w;
   at::parallel_for(0, b * h, 1, [&](int64_t begin, int64_t end) {
-    std::vector<float> resp(static_cast<size_t>(nk) * w);
+    std::vector<float> resp(static_cast<size_t>(nk) * rs);
+    // Blocked kernel: the ks input rows of the current output row, zero-padded.
+    const int64_t padded = rs + ks + kPixelBlock;
+    std::vector<float> row_buf(blocked ? ks * padded : 0, 0.f);
+    std::vector<const float*> rows(ks);
+    std::vector<float> scratch(w);
+    std::vector<const float*> sources(c.pool_size);
     for (int64_t i = begin; i < end; ++i) {
       const int64_t bi = i / h, y = i % h;
-      FilterRow(xp + bi * h * w, h, w, y, fp, nk, ks, resp.data());
+      const float* img = xp + bi * h * w;
+      if (blocked) {
+        for (int dy = 0; dy < ks; ++dy) {
+          const int64_t yy = y + dy - pad;
+          if (yy < 0 || yy >= h) {
+            rows[dy] = nullptr;
+            continue;
+          }
+          float* dst = row_buf.data() + dy * padded;
+          std::copy(img + yy * w, img + (yy + 1) * w, dst + pad);  // the zeros around stay
+          rows[dy] = dst;
+        }
+        FilterRowBlocked(rows.data(), fp, nk, ks, live.data(), rs, resp.data());
+      } else {
+        FilterRow(img, h, w, y, fp, nk, ks, resp.data());
+      }
       auto out_row = [&](int ch) { return op + ((bi * out_c + ch) * h + y) * w; };
       if (release) {
         const int p = c.pool_size, groups = c.num_orientations / p;
         for (int g = 0; g < groups; ++g) {
-          float* o_f = out_row(g * 5 + 0);
-          float* o_gf = out_row(g * 5 + 1);
-          float* o_f2 = out_row(g * 5 + 2);
-          float* o_pos = out_row(g * 5 + 3);
-          float* o_neg = out_row(g * 5 + 4);
-          for (int64_t xx = 0; xx < w; ++xx) {
-            float mf = -INFINITY, mgf = -INFINITY, mf2 = -INFINITY, minf = INFINITY;
-            for (int r = 0; r < p; ++r) {
-              const float f = resp[(g * 2 * p + r) * w + xx];
-              const float o = resp[(g * 2 * p + p + r) * w + xx];
-              mf = std::max(mf, f);
-              minf = std::min(minf, f);
-              mgf = std::max(mgf, o * f);
-              mf2 = std::max(mf2, f * f);
-            }
-            // max relu(f) = relu(max f); max relu(-f) = relu(-min f).
-            o_f[xx] = mf;
-            o_gf[xx] = mgf;
-            o_f2[xx] = mf2;
-            o_pos[xx] = std::max(mf, 0.f);
-            o_neg[xx] = std::max(-minf, 0.f);
-          }
+          PoolReleaseGroup(resp.data() + g * 2 * p * rs, p, rs, w, out_row(g * 5 + 0), out_row(g * 5 + 1),
+                           out_row(g * 5 + 2), out_row(g * 5 + 3), out_row(g * 5 + 4), scratch.data());
         }
       } else {
         const int half = c.pool_size / 2, pooled = c.num_orientations / c.pool_stride;
         for (int k = 0; k < pooled; ++k) {
-          float* o_h = out_row(k * 3 + 0);
-          float* o_pos = out_row(k * 3 + 1);
-          float* o_neg = out_row(k * 3 + 2);
-          for (int64_t xx = 0; xx < w; ++xx) {
-            float mx = -INFINITY, mn = INFINITY;
-            for (int s = -half; s <= half; ++s) {
-              const int r = ((k * c.pool_stride + s) % nk + nk) % nk;  // cyclic
-              const float v = resp[r * w + xx];
-              mx = std::max(mx, v);
-              mn = std::min(mn, v);
-            }
-            o_h[xx] = mx;
-            o_pos[xx] = std::max(mx, 0.f);
-            o_neg[xx] = std::max(-mn, 0.f);
+          for (int s = -half; s <= half; ++s) {
+            const int r = ((k * c.pool_stride + s) % nk + nk) % nk;  // cyclic
+            sources[s + half] = resp.data() + r * rs;
           }
+          PoolPaper(sources.data(), 2 * half + 1, w, out_row(k * 3 + 0), out_row(k * 3 + 1),
+                    out_row(k * 3 + 2), scratch.data());
         }
       }
     }

@@ -129,11 +129,14 @@ TEST(HandcraftedBlock, FusedCpuKernelEqualsTensorOps) {
   torch::NoGradGuard g;
   for (const auto& cfg : {DescriptorConfig::Release(), DescriptorConfig::Paper()}) {
     HybridDescriptor net(cfg);
-    auto x = LocalNorm(torch::cat({testing::SmoothNoise(37, 53, 11), testing::SmoothNoise(37, 53, 12)}), 31, 6.0);
-    auto fused = net->HandcraftedFeatures(x);
-    auto generic = net->HandcraftedFeaturesGeneric(x);
-    ASSERT_EQ(fused.sizes(), generic.sizes());
-    EXPECT_LT((fused - generic).abs().max().item<float>(), 1e-5) << DescriptorVariantName(cfg.variant);
+    // Widths below, at and above the kernel's 32-pixel blocks.
+    for (int w : {53, 64, 130}) {
+      auto x = LocalNorm(torch::cat({testing::SmoothNoise(37, w, 11), testing::SmoothNoise(37, w, 12)}), 31, 6.0);
+      auto fused = net->HandcraftedFeatures(x);
+      auto generic = net->HandcraftedFeaturesGeneric(x);
+      ASSERT_EQ(fused.sizes(), generic.sizes());
+      EXPECT_LT((fused - generic).abs().max().item<float>(), 1e-5) << DescriptorVariantName(cfg.variant) << " w " << w;
+    }
   }
 }
 
