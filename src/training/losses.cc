@@ -232,15 +232,17 @@ Tensor SoftDescriptorsFromWindows(const Tensor& p, const Tensor& desc, int64_t h
   auto u = torch::arange(n, opt).view({1, n});
   auto j = torch::arange(k, opt).view({k, 1}) * 4.0;
   auto t = torch::clamp(1.0 - (u - j).abs() / 4.0, 0.0);  // k x N
-  auto pw = p.view({b, hn, wn, n, n});
-  auto q = torch::matmul(torch::matmul(t, pw), t.transpose(0, 1));  // B x hn x wn x k x k
+  // q = T p T^T for all windows as one product with kron(T, T)^T (NN x kk): a batched
+  // matmul over the B x L windows runs as one small GEMM per window on this LibTorch.
+  const int64_t d = desc.size(1), l = hn * wn;
+  auto q = torch::matmul(p.reshape({b * l, n * n}), torch::kron(t, t).t()).view({b, l, k * k});
   // Descriptor cells of every window: unfold of the map padded by one cell (clamping).
   auto dp = F::pad(desc, F::PadFuncOptions({0, 1, 0, 1}).mode(torch::kReplicate));
   auto cells = F::unfold(dp, F::UnfoldFuncOptions({k, k}).stride({n / 4, n / 4}));  // B x D*k*k x L
-  const int64_t d = desc.size(1), l = hn * wn;
   HDDNET_CHECK(cells.size(2) == l, "soft descriptors: window count mismatch");
   cells = cells.view({b, d, k * k, l});
-  return torch::einsum("bdml,blm->bld", {cells, q.reshape({b, l, k * k})});
+  // sum over the k x k cells, as a broadcast product (einsum would batch over B x L too).
+  return (cells * q.permute({0, 2, 1}).unsqueeze(1)).sum(2).permute({0, 2, 1});  // B x L x D
 }
 
 Tensor Normalize(const Tensor& x, int64_t dim) {

@@ -172,6 +172,8 @@ TEST(Losses, SoftDescriptorsEqualBruteForceInterpolation) {
   auto lw = logits.reshape({2, h / win, win, w / win, win}).permute({0, 1, 3, 2, 4}).reshape({2, -1, win * win});
   auto pw = torch::softmax(lw, 2);
   auto weights = pw.reshape({2, h / win, w / win, win, win}).permute({0, 1, 3, 2, 4}).reshape({2, 1, h, w});
+  weights = weights.detach().requires_grad_(true);
+  desc.requires_grad_(true);
   auto fast = SoftDescriptors(weights, desc, win);  // B x L x D
   // Brute force: every pixel's descriptor by bilinear sampling (nets' convention).
   auto ys = torch::arange(h, torch::kFloat32).view({h, 1}).expand({h, w}).reshape(-1);
@@ -192,6 +194,15 @@ TEST(Losses, SoftDescriptorsEqualBruteForceInterpolation) {
     brute.select(1, wid[p].item<int64_t>()) += (per_pixel.select(2, p) * wflat.select(2, p)).view({2, d});
   }
   EXPECT_LT((fast - brute).abs().max().item<double>(), 1e-4);
+  // Same gradients (MS-Trip differentiates through the weights).
+  auto r = torch::randn(fast.sizes());
+  auto grads_fast = torch::autograd::grad({(fast * r).sum()}, {weights, desc});
+  auto grads_brute = torch::autograd::grad({(brute * r).sum()}, {weights, desc});
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_LT((grads_fast[i] - grads_brute[i]).abs().max().item<double>(),
+              1e-4 * std::max(1.0, grads_brute[i].abs().max().item<double>()))
+        << (i == 0 ? "weights" : "descriptor map");
+  }
 }
 
 nets::ModelConfig TinyConfig() {
