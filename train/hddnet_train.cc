@@ -5,11 +5,12 @@
 #include <vector>
 
 #include "training/trainer.h"
+#include "util/allocator.h"
 #include "util/error.h"
 
 int main(int argc, char** argv) {
   // Before any allocation of note: keep freed pages (perf-anchors.md, training step cost).
-  hddnet::training::ConfigureMallocForTraining();
+  hddnet::ConfigureAllocatorForLargeTensors();
   try {
     const std::vector<std::string> args(argv + 1, argv + argc);
     const hddnet::training::TrainCommandLine cl = hddnet::training::ParseTrainCommandLine(args);

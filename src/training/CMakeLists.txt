@@ -3,6 +3,7 @@ add_library(hddnet_training STATIC
   config.cc
   pair_generator.cc
   losses.cc
+  op_profile.cc
   trainer.cc)
 target_include_directories(hddnet_training PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_include_directories(hddnet_training SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})

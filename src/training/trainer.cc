@@ -1,10 +1,12 @@
 #include "training/trainer.h"
 
-#include <malloc.h>
 #include <ATen/CPUGeneratorImpl.h>
 #include <torch/torch.h>
+#include <ATen/autocast_mode.h>
 
 #include <algorithm>
+#include <atomic>
+#include <csignal>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -20,6 +22,7 @@
 #include "nets/hddnet.h"
 #include "nets/model_file.h"
 #include "training/losses.h"
+#include "training/op_profile.h"
 #include "util/error.h"
 #include "util/misc.h"
 #include "util/timer.h"
@@ -29,13 +32,8 @@ namespace fs = std::filesystem;
 namespace F = torch::nn::functional;
 using torch::Tensor;
 
-void ConfigureMallocForTraining() {
-  // Large blocks stay in the heap instead of being mmap'ed and unmapped per tensor, and
-  // the heap is not trimmed: each step reuses the pages the previous one faulted in.
-  mallopt(M_MMAP_THRESHOLD, 1 << 30);
-  mallopt(M_TRIM_THRESHOLD, 2000000000);
-  mallopt(M_TOP_PAD, 64 << 20);
-}
+// Steps of an invocation before profiling starts (the first steps allocate and plan).
+constexpr int64_t kProfileWarmupSteps = 2;
 
 // ---------------------------------------------------------------------------
 // Options
@@ -116,12 +114,14 @@ void TrainerOptions::Visit(ConfigBinder& b) {
   b.Bind("train.random_swap", &random_swap);
   b.Bind("train.num_threads", &num_threads);
   b.Bind("train.channels_last", &channels_last);
+  b.Bind("train.precision", &precision);
   b.Bind("train.device", &device);
   b.Bind("train.seed", &seed);
   b.Bind("train.log_every", &log_every);
   b.Bind("train.checkpoint_every", &checkpoint_every);
   b.Bind("train.keep_checkpoints", &keep_checkpoints);
   b.Bind("train.max_seconds", &max_seconds);
+  b.Bind("train.profile_steps", &profile_steps);
 
   b.Bind("validation.every", &validate_every);
   b.Bind("validation.at_start", &validate_at_start);
@@ -185,11 +185,14 @@ void TrainerOptions::Check() const {
   HDDNET_CHECK(lr_decay_steps >= 0, "train.lr_decay_steps must be >= 0");
   HDDNET_CHECK(clip_grad_norm >= 0, "train.clip_grad_norm must be >= 0");
   HDDNET_CHECK(num_threads >= 1, "train.num_threads must be >= 1");
+  HDDNET_CHECK(precision == "fp32" || precision == "bf16", "train.precision must be 'fp32' or 'bf16', got '",
+               precision, "'");
   HDDNET_CHECK(device == "cpu" || device == "cuda", "train.device must be 'cpu' or 'cuda', got '", device, "'");
   HDDNET_CHECK(log_every >= 1, "train.log_every must be >= 1");
   HDDNET_CHECK(checkpoint_every >= 0, "train.checkpoint_every must be >= 0");
   HDDNET_CHECK(keep_checkpoints >= 1, "train.keep_checkpoints must be >= 1");
   HDDNET_CHECK(max_seconds >= 0, "train.max_seconds must be >= 0");
+  HDDNET_CHECK(profile_steps >= 0, "train.profile_steps must be >= 0");
   HDDNET_CHECK(validate_every >= 0, "validation.every must be >= 0");
   HDDNET_CHECK(val_max_pairs >= 0, "validation.max_pairs must be >= 0");
   HDDNET_CHECK(val_num_keypoints >= 1, "validation.num_keypoints must be >= 1");
@@ -221,6 +224,57 @@ std::string Fixed(double v, int precision) {
   os << std::fixed << std::setprecision(precision) << v;
   return os.str();
 }
+
+// SIGINT / SIGTERM while training: finish the step, write a checkpoint and stop (a second
+// signal kills at once). Installed even where the shell made background jobs ignore
+// SIGINT, so that `kill -INT` pauses a run started with `&`.
+std::atomic<bool> g_stop_requested{false};
+
+extern "C" void RequestStop(int sig) {
+  g_stop_requested.store(true);
+  std::signal(sig, SIG_DFL);
+}
+
+class StopOnSignals {
+ public:
+  StopOnSignals() {
+    g_stop_requested.store(false);
+    previous_int_ = std::signal(SIGINT, RequestStop);
+    previous_term_ = std::signal(SIGTERM, RequestStop);
+  }
+  ~StopOnSignals() {
+    std::signal(SIGINT, previous_int_);
+    std::signal(SIGTERM, previous_term_);
+  }
+  StopOnSignals(const StopOnSignals&) = delete;
+  StopOnSignals& operator=(const StopOnSignals&) = delete;
+
+ private:
+  void (*previous_int_)(int);
+  void (*previous_term_)(int);
+};
+
+// bfloat16 autocast on the CPU while it lives (no-op when off). The casts of the weights
+// it caches are dropped at the end, as torch.autocast's exit does: they change every step.
+class CpuAutocast {
+ public:
+  explicit CpuAutocast(bool on) : on_(on) {
+    if (!on_) return;
+    previous_ = at::autocast::is_cpu_enabled();
+    at::autocast::set_cpu_enabled(true);
+    at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
+  }
+  ~CpuAutocast() {
+    if (!on_) return;
+    at::autocast::set_cpu_enabled(previous_);
+    if (!previous_) at::autocast::clear_cache();
+  }
+  CpuAutocast(const CpuAutocast&) = delete;
+  CpuAutocast& operator=(const CpuAutocast&) = delete;
+
+ private:
+  bool on_, previous_ = false;
+};
 
 Tensor HomographyTensor(const std::vector<const Homography*>& hs) {
   auto t = torch::empty({static_cast<int64_t>(hs.size()), 3, 3}, torch::kFloat32);
@@ -478,6 +532,14 @@ struct Trainer::Impl {
     return bt;
   }
 
+  // A network's forward pass in train.precision; the result is float either way (the
+  // losses run in float).
+  template <typename Net>
+  Tensor Forward(Net& net, const Tensor& x) {
+    CpuAutocast autocast(o.precision == "bf16");
+    return net->forward(x).to(torch::kFloat32);
+  }
+
   Tensor Both(const Batch& bt) {
     auto x = torch::cat({bt.a, bt.b}, 0);
     return o.channels_last ? x.contiguous(torch::MemoryFormat::ChannelsLast) : x;
@@ -493,11 +555,13 @@ struct Trainer::Impl {
                       const Batch& bt, StepRecord* rec) {
     Tensor loss = torch::zeros({}, sa.options());
     if (o.msip_weight > 0) {
+      RECORD_USER_SCOPE("hddnet::step.loss_msip");
       auto l = MsipLoss(sa, sb, bt.h_b2a, bt.h_a2b, o.msip);
       rec->msip = l.item<double>();
       loss = loss + o.msip_weight * l;
     }
     if (o.mstrip_weight > 0) {
+      RECORD_USER_SCOPE("hddnet::step.loss_mstrip");
       auto l = MsTripLoss(sa, sb, da, db, bt.h_b2a, bt.h_a2b, o.mstrip);
       rec->mstrip = l.item<double>();
       loss = loss + o.mstrip_weight * l;
@@ -508,6 +572,7 @@ struct Trainer::Impl {
 
   Tensor DescLoss(const Tensor& da, const Tensor& db, const Tensor& sa, const Batch& bt,
                   StepRecord* rec) {
+    RECORD_USER_SCOPE("hddnet::step.loss_hardnet");
     const int64_t s = o.data.crop_size;
     auto l = o.hardnet_weight * DescriptorLoss(da, db, sa.detach(), bt.h_a2b, s, s, o.hardnet);
     rec->descriptor = l.item<double>();
@@ -524,21 +589,28 @@ struct Trainer::Impl {
     StepRecord rec;
     rec.step = step + 1;
     if (o.schedule == "joint") {
-      const Batch bt = NextBatch();
-      auto x = Both(bt);
+      Batch bt;
+      Tensor x;
+      {
+        RECORD_USER_SCOPE("hddnet::step.data");
+        bt = NextBatch();
+        x = Both(bt);
+      }
       model->detector->train(o.TrainsDetector());
       model->descriptor->train(o.TrainsDescriptor());
       Tensor s, d, sa, sb, da, db;
       {
-        std::unique_ptr<torch::NoGradGuard> guard;
-        if (!o.TrainsDetector()) guard = std::make_unique<torch::NoGradGuard>();
-        s = model->detector->forward(x);
+        RECORD_USER_SCOPE("hddnet::step.detector_forward");
+        std::unique_ptr<torch::NoGradGuard> no_grad;
+        if (!o.TrainsDetector()) no_grad = std::make_unique<torch::NoGradGuard>();
+        s = Forward(model->detector, x);
       }
       const bool need_desc = o.TrainsDescriptor() || o.mstrip_weight > 0;
       if (need_desc) {
-        std::unique_ptr<torch::NoGradGuard> guard;
-        if (!o.TrainsDescriptor()) guard = std::make_unique<torch::NoGradGuard>();
-        d = model->descriptor->forward(x);
+        RECORD_USER_SCOPE("hddnet::step.descriptor_forward");
+        std::unique_ptr<torch::NoGradGuard> no_grad;
+        if (!o.TrainsDescriptor()) no_grad = std::make_unique<torch::NoGradGuard>();
+        d = Forward(model->descriptor, x);
         SplitBatch(d, &da, &db);
       }
       SplitBatch(s, &sa, &sb);
@@ -547,7 +619,11 @@ struct Trainer::Impl {
       if (o.TrainsDescriptor()) total = total + DescLoss(da, db, sa, bt, &rec);
       if (det_opt) det_opt->zero_grad();
       if (desc_opt) desc_opt->zero_grad();
-      total.backward();
+      {
+        RECORD_USER_SCOPE("hddnet::step.backward");
+        total.backward();
+      }
+      RECORD_USER_SCOPE("hddnet::step.optimizer");
       if (det_opt) ClipAndStep(*det_opt, *model->detector);
       if (desc_opt) ClipAndStep(*desc_opt, *model->descriptor);
       return rec;
@@ -558,11 +634,11 @@ struct Trainer::Impl {
       auto x = Both(bt);
       model->detector->train();
       Tensor sa, sb, da, db;
-      SplitBatch(model->detector->forward(x), &sa, &sb);
+      SplitBatch(Forward(model->detector, x), &sa, &sb);
       if (o.mstrip_weight > 0) {
         torch::NoGradGuard no_grad;  // the descriptor is frozen for this term
         model->descriptor->train(o.TrainsDescriptor());
-        SplitBatch(model->descriptor->forward(x), &da, &db);
+        SplitBatch(Forward(model->descriptor, x), &da, &db);
       }
       auto loss = DetectorLoss(sa, sb, da, db, bt, &rec);
       det_opt->zero_grad();
@@ -576,10 +652,10 @@ struct Trainer::Impl {
       {
         torch::NoGradGuard no_grad;  // the detector only proposes the sampling points here
         model->detector->train(o.TrainsDetector());
-        SplitBatch(model->detector->forward(x), &sa, &sb);
+        SplitBatch(Forward(model->detector, x), &sa, &sb);
       }
       model->descriptor->train();
-      SplitBatch(model->descriptor->forward(x), &da, &db);
+      SplitBatch(Forward(model->descriptor, x), &da, &db);
       auto loss = DescLoss(da, db, sa, bt, &rec);
       desc_opt->zero_grad();
       loss.backward();
@@ -801,6 +877,17 @@ struct Trainer::Impl {
     }
   }
 
+  void WriteProfile(const OpProfile& p, int64_t last_step) const {
+    const std::string path = (fs::path(o.output_dir) / "profile.md").string();
+    WriteFileAtomic(path, Msg("# Training step profile\n\nhddnet_train, steps ",
+                              last_step - p.repetitions + 1, "-", last_step, ", schedule ",
+                              o.schedule, ", batch ", o.batch_size, " pairs, crop ",
+                              o.data.crop_size, ", ", o.num_threads, " thread(s), ", o.device,
+                              ". The `hddnet::step.*` rows are the step's phases (their total ",
+                              "includes the operators inside).\n\n", p.ToMarkdown()));
+    std::cout << "Profile of " << p.repetitions << " steps written to " << path << std::endl;
+  }
+
   ValidationRecord RunValidation(TrainingSummary* summary, double elapsed) {
     ValidationRecord r = Validate(model, data.validation, o, device, o.SelectedMetric() != "repeatability");
     r.step = step;
@@ -831,6 +918,7 @@ struct Trainer::Impl {
   }
 
   TrainingSummary Run(bool resume) {
+    const StopOnSignals stop_on_signals;
     Setup();
     TrainingSummary summary;
     const std::string log_path = (fs::path(o.output_dir) / "log.csv").string();
@@ -859,10 +947,20 @@ struct Trainer::Impl {
     int64_t interval_steps = 0;
     const int images = ImagesPerStep();
     bool stopped_early = false;
+    OpProfile profile;
     while (step < o.max_steps) {
       SetLearningRates();
       Timer t;
-      StepRecord rec = TrainStep();
+      StepRecord rec;
+      const int64_t run_step = step - summary.first_step;  // steps done by this invocation
+      if (o.profile_steps > 0 && run_step >= kProfileWarmupSteps &&
+          run_step < kProfileWarmupSteps + o.profile_steps) {
+        profile.Merge(ProfileOps([&] { rec = TrainStep(); }));
+        if (run_step + 1 == kProfileWarmupSteps + o.profile_steps || step + 1 == o.max_steps)
+          WriteProfile(profile, step + 1);
+      } else {
+        rec = TrainStep();
+      }
       const double dt = t.ElapsedSeconds();
       step_seconds += dt;
       ++step;
@@ -888,8 +986,10 @@ struct Trainer::Impl {
         interval.Restart();
         interval_steps = 0;
       }
-      const bool out_of_time = o.max_seconds > 0 && total.ElapsedSeconds() >= o.max_seconds;
-      if (o.validate_every > 0 && step % o.validate_every == 0 && step < o.max_steps) {
+      const bool interrupted = g_stop_requested.load();
+      const bool out_of_time =
+          interrupted || (o.max_seconds > 0 && total.ElapsedSeconds() >= o.max_seconds);
+      if (!interrupted && o.validate_every > 0 && step % o.validate_every == 0 && step < o.max_steps) {
         RunValidation(&summary, elapsed);
         Plot();
       }
@@ -898,14 +998,18 @@ struct Trainer::Impl {
         SaveCheckpoint(elapsed);
       }
       if (out_of_time && step < o.max_steps) {
-        std::cout << "Stopping at step " << step << ": train.max_seconds = " << o.max_seconds
-                  << " reached (resume with --resume 1)" << std::endl;
+        std::cout << "Stopping at step " << step << ": "
+                  << (interrupted ? std::string("interrupted")
+                                  : Msg("train.max_seconds = ", o.max_seconds, " reached"))
+                  << " (resume with --resume 1)" << std::endl;
         stopped_early = true;
         break;
       }
     }
     const double elapsed = elapsed_before + total.ElapsedSeconds();
-    if (!data.validation.empty() && (summary.validations.empty() || summary.validations.back().step != step)) {
+    // An interrupted run exits promptly: no final validation (the next part validates).
+    if (!g_stop_requested.load() && !data.validation.empty() &&
+        (summary.validations.empty() || summary.validations.back().step != step)) {
       RunValidation(&summary, elapsed);
     }
     summary.final_model_path = (fs::path(o.output_dir) / "final.hddnet").string();

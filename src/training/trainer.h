@@ -54,6 +54,10 @@ struct TrainerOptions {
   bool random_swap = true;      // swap source and destination of a pair at random
   int num_threads = 1;
   bool channels_last = true;
+  // Precision of the networks' forward and backward passes: "fp32", or "bf16" (CPU
+  // autocast: convolutions in bfloat16 with float accumulation; weights, losses and Adam
+  // stay float). bf16 runs the convolutions ~1.8x faster on AVX512-BF16 CPUs.
+  std::string precision = "fp32";
   std::string device = "cpu";   // cpu | cuda (needs a CUDA LibTorch)
   uint64_t seed = 12345;
   int64_t log_every = 10;
@@ -62,6 +66,10 @@ struct TrainerOptions {
   // Stop after this many seconds of training (0 = no limit), with a final checkpoint,
   // so a run fits a time slot and resumes later.
   double max_seconds = 0.0;
+  // > 0: after two warm-up steps, run this many steps under LibTorch's profiler and write
+  // where their time went (operators, forward and backward, and the step's phases) to
+  // <output_dir>/profile.md. The profiled steps train as usual.
+  int profile_steps = 0;
 
   // [validation]
   int64_t validate_every = 200;  // steps; 0 = only at the end
@@ -144,9 +152,5 @@ std::string TrainUsage();
 // loads the model file and evaluates it on `pairs`.
 ValidationRecord ValidateModelFile(const std::string& model_path, const PairSet& pairs,
                                    const TrainerOptions& options);
-
-// Keeps freed memory in the process (no page faults on the next step's tensors): the
-// first touch of fresh pages is very slow here (perf-anchors.md). Call once at start-up.
-void ConfigureMallocForTraining();
 
 }  // namespace hddnet::training

@@ -2,7 +2,15 @@
 
 #include <gtest/gtest.h>
 
+#include <signal.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
 #include <filesystem>
+#include <iomanip>
+#include <sstream>
+#include <thread>
 #include <fstream>
 #include <numeric>
 #include <opencv2/imgcodecs.hpp>
@@ -279,6 +287,85 @@ TEST(Trainer, ResumeContinuesExactlyWhereItStopped) {
   TrainerOptions none = straight;
   none.output_dir = TmpDir("no_ckpt");
   EXPECT_THROW(Trainer(none).Run(true), Error);
+}
+
+int CountLines(const std::string& path) {
+  std::ifstream in(path);
+  int lines = 0;
+  for (std::string l; std::getline(in, l);) ++lines;
+  return lines;
+}
+
+TEST(Trainer, InterruptStopsAfterTheStepWithACheckpointAndResumes) {
+  const std::string images = ImageFolder("images_interrupt", 4);
+  TrainerOptions o = TinyOptions(images, TmpDir("interrupt"));
+  o.max_steps = 400;
+  o.validate_every = 0;
+  o.checkpoint_every = 0;
+  // SIGINT to the process once two steps are logged, as `kill -INT` would send it.
+  std::atomic<bool> done{false};
+  std::thread killer([&] {
+    while (!done.load() && CountLines(o.output_dir + "/log.csv") < 3)
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    if (!done.load()) kill(getpid(), SIGINT);
+  });
+  const TrainingSummary a = Trainer(o).Run(false);
+  done.store(true);
+  killer.join();
+  ASSERT_GE(a.last_step, 2);
+  ASSERT_LT(a.last_step, 400) << "the run did not stop on SIGINT";
+  // The checkpoint is the last step's (checkpoint_every = 0 writes none otherwise).
+  std::ostringstream name;
+  name << "ckpt-" << std::setw(8) << std::setfill('0') << a.last_step << ".pt";
+  EXPECT_EQ(Trim(ReadFileToString(o.output_dir + "/checkpoints/latest")), name.str());
+  EXPECT_EQ(CountLines(o.output_dir + "/log.csv"), a.last_step + 1);
+  // The handler is gone after the run: resuming continues from that step.
+  TrainerOptions more = o;
+  more.max_steps = a.last_step + 2;
+  const TrainingSummary b = Trainer(more).Run(true);
+  EXPECT_EQ(b.first_step, a.last_step);
+  EXPECT_EQ(b.last_step, a.last_step + 2);
+}
+
+TEST(Trainer, ProfileStepsWriteWhereTheStepTimeGoes) {
+  const std::string images = ImageFolder("images_profile", 4);
+  TrainerOptions o = TinyOptions(images, TmpDir("profile"));
+  o.max_steps = 5;
+  o.validate_every = 0;
+  o.profile_steps = 2;
+  o.schedule = "joint";
+  Trainer(o).Run(false);
+  const std::string p = ReadFileToString(o.output_dir + "/profile.md");
+  EXPECT_NE(p.find("steps 3-4"), std::string::npos) << p;
+  for (const char* scope : {"hddnet::step.detector_forward", "hddnet::step.descriptor_forward",
+                            "hddnet::step.loss_msip", "hddnet::step.loss_mstrip",
+                            "hddnet::step.loss_hardnet", "hddnet::step.backward",
+                            "aten::convolution_backward"}) {
+    EXPECT_NE(p.find(scope), std::string::npos) << scope;
+  }
+}
+
+// bf16 autocast: the first step (same batch, same weights) gives losses close to float's,
+// and the run still learns.
+TEST(Trainer, Bf16StepsStayCloseToFloatAndLearn) {
+  const std::string images = ImageFolder("images_bf16", 4);
+  TrainerOptions f = TinyOptions(images, TmpDir("fp32"));
+  f.schedule = "joint";
+  f.validate_every = 0;
+  TrainerOptions b = f;
+  b.output_dir = TmpDir("bf16");
+  b.precision = "bf16";
+  const TrainingSummary sf = Trainer(f).Run(false);
+  const TrainingSummary sb = Trainer(b).Run(false);
+  ASSERT_EQ(sb.steps.size(), 20u);
+  const StepRecord &rf = sf.steps[0], &rb = sb.steps[0];
+  EXPECT_NEAR(rb.msip, rf.msip, 0.05 * rf.msip);
+  EXPECT_NEAR(rb.mstrip, rf.mstrip, 0.05 * rf.mstrip);
+  EXPECT_NEAR(rb.descriptor, rf.descriptor, 0.05 * rf.descriptor);
+  EXPECT_LT(MeanOf(sb.steps, 15, 20, &StepRecord::descriptor), MeanOf(sb.steps, 0, 5, &StepRecord::descriptor));
+  TrainerOptions bad = f;
+  bad.precision = "fp16";
+  EXPECT_THROW(bad.Check(), Error);
 }
 
 TEST(Trainer, ValidationMetricsOnIdenticalAndMisregisteredPairs) {
