@@ -821,6 +821,20 @@ struct Trainer::Impl {
     best = v.toDouble();
     root.read("best_step", v);
     best_step = v.toInt();
+    // best.hddnet may hold a better model than the checkpoint knows of (a validation
+    // after the last checkpoint, or a copy from another run of the same line).
+    const std::string best_path = (fs::path(o.output_dir) / "best.hddnet").string();
+    if (fs::exists(best_path)) {
+      const auto md = nets::ReadModelFileInfo(best_path).metadata;
+      const auto it = md.find("validation_" + o.SelectedMetric());
+      const auto at = md.find("validation_step");
+      if (it != md.end() && std::stod(it->second) > best) {
+        best = std::stod(it->second);
+        if (at != md.end()) best_step = std::stoll(at->second);
+        std::cout << "Note: best.hddnet (" << o.SelectedMetric() << " " << it->second << ", step "
+                  << best_step << ") is better than the checkpoint's best; it stays the best model\n";
+      }
+    }
     root.read("elapsed", v);
     elapsed_before = v.toDouble();
     if (o.channels_last) {
@@ -1010,7 +1024,10 @@ struct Trainer::Impl {
     // An interrupted run exits promptly: no final validation (the next part validates).
     if (!g_stop_requested.load() && !data.validation.empty() &&
         (summary.validations.empty() || summary.validations.back().step != step)) {
+      const double best_before = best;
       RunValidation(&summary, elapsed);
+      // The last checkpoint was written before this validation: keep its best in step.
+      if (best != best_before) SaveCheckpoint(elapsed);
     }
     summary.final_model_path = (fs::path(o.output_dir) / "final.hddnet").string();
     nets::SaveModelFile(summary.final_model_path, model, Metadata(elapsed));

@@ -327,6 +327,24 @@ TEST(Trainer, InterruptStopsAfterTheStepWithACheckpointAndResumes) {
   EXPECT_EQ(b.last_step, a.last_step + 2);
 }
 
+// The final validation comes after the last checkpoint: the checkpoint must still learn
+// its best, or a resumed run would overwrite best.hddnet with a worse model.
+TEST(Trainer, CheckpointKnowsTheFinalValidationsBest) {
+  const std::string images = ImageFolder("images_final_best", 4);
+  TrainerOptions o = TinyOptions(images, TmpDir("final_best"));
+  o.max_steps = 3;
+  o.validate_every = 0;
+  o.validate_at_start = false;
+  o.checkpoint_every = 0;
+  const TrainingSummary a = Trainer(o).Run(false);
+  ASSERT_EQ(a.best_step, 3);
+  torch::serialize::InputArchive root;
+  root.load_from(o.output_dir + "/checkpoints/ckpt-00000003.pt");
+  c10::IValue best;
+  root.read("best", best);
+  EXPECT_DOUBLE_EQ(best.toDouble(), a.best_metric);
+}
+
 TEST(Trainer, ProfileStepsWriteWhereTheStepTimeGoes) {
   const std::string images = ImageFolder("images_profile", 4);
   TrainerOptions o = TinyOptions(images, TmpDir("profile"));
