@@ -103,6 +103,13 @@ double MeanOf(const std::vector<StepRecord>& steps, size_t from, size_t to, doub
   return s / (to - from);
 }
 
+int CountLines(const std::string& path) {
+  std::ifstream in(path);
+  int lines = 0;
+  for (std::string l; std::getline(in, l);) ++lines;
+  return lines;
+}
+
 TEST(Trainer, OptionsRoundTripAndNameBadKeys) {
   TrainerOptions o;
   o.data_dir = "x";
@@ -214,10 +221,7 @@ TEST(Trainer, TwentyStepsLowerTheLossAndWriteALoadableModel) {
   const std::string resolved = ReadFileToString(out + "/config.toml");
   EXPECT_EQ(TrainerOptions::FromConfig(Config::Parse(resolved)).ToText(), o.ToText());
   // log.csv: a header and one row per step.
-  std::ifstream log(out + "/log.csv");
-  int lines = 0;
-  for (std::string l; std::getline(log, l);) ++lines;
-  EXPECT_EQ(lines, 21);
+  EXPECT_EQ(CountLines(out + "/log.csv"), 21);
 
   nets::ModelFileInfo info;
   nets::HDDNet model = nets::LoadModelFile(s.final_model_path, &info);
@@ -279,21 +283,11 @@ TEST(Trainer, ResumeContinuesExactlyWhereItStopped) {
     EXPECT_DOUBLE_EQ(b.steps[i].detector, a.steps[4 + i].detector) << "step " << 5 + i;
     EXPECT_DOUBLE_EQ(b.steps[i].descriptor, a.steps[4 + i].descriptor) << "step " << 5 + i;
   }
-  std::ifstream log(first.output_dir + "/log.csv");
-  int lines = 0;
-  for (std::string l; std::getline(log, l);) ++lines;
-  EXPECT_EQ(lines, 9);  // header + steps 1..8, no duplicates
+  EXPECT_EQ(CountLines(first.output_dir + "/log.csv"), 9);  // header + steps 1..8, no duplicates
   // Resuming without a checkpoint is an error naming the folder.
   TrainerOptions none = straight;
   none.output_dir = TmpDir("no_ckpt");
   EXPECT_THROW(Trainer(none).Run(true), Error);
-}
-
-int CountLines(const std::string& path) {
-  std::ifstream in(path);
-  int lines = 0;
-  for (std::string l; std::getline(in, l);) ++lines;
-  return lines;
 }
 
 TEST(Trainer, InterruptStopsAfterTheStepWithACheckpointAndResumes) {
