@@ -2,8 +2,9 @@
 // Training-mode batch normalisation followed by an optional ReLU, as one autograd op.
 //
 // LibTorch runs batch-norm, ReLU and their backward passes as four memory-bound kernels
-// over every activation (about a quarter of a joint training step here); this op reads
-// the conv output twice and writes once forward, reads twice and writes once backward.
+// over every activation (a fifth of the float joint training step in the first profile
+// here, more with its bf16 kernels); this op makes two passes over the conv output and
+// one write forward, two passes over output and gradient and one write backward.
 // Same values and gradients as BatchNorm2d::forward + relu (tested), same running-stat
 // update (momentum, unbiased variance, num_batches_tracked). float32 and bfloat16
 // (autocast) inputs, channels-last or NCHW. Outside training mode, on other devices or
