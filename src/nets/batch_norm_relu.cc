@@ -147,80 +147,43 @@ __attribute__((always_inline)) inline void GradInputRunT(const T* __restrict x, 
   }
 }
 
-// One clone set per element type.
-#define HDDNET_KERNELS(T, S)                                                                        \
-  HDDNET_CLONES void StatsRows##S(const T* x, int64_t rows, int64_t c, const float* k, float* s,     \
-                                  float* q) {                                                       \
-    StatsRowsT(x, rows, c, k, s, q);                                                                \
-  }                                                                                                 \
-  HDDNET_CLONES void StatsRun##S(const T* x, int64_t n, float k, float* s, float* q) {              \
-    StatsRunT(x, n, k, s, q);                                                                       \
-  }                                                                                                 \
-  HDDNET_CLONES void ForwardRows##S(const T* x, T* y, int64_t rows, int64_t c, const float* a,       \
-                                    const float* b, float lo) {                                     \
-    ForwardRowsT(x, y, rows, c, a, b, lo);                                                          \
-  }                                                                                                 \
-  HDDNET_CLONES void ForwardRun##S(const T* x, T* y, int64_t n, float a, float b, float lo) {       \
-    ForwardRunT(x, y, n, a, b, lo);                                                                 \
-  }                                                                                                 \
-  HDDNET_CLONES void GradSumsRows##S(const T* x, const T* g, int64_t rows, int64_t c, const float* a, \
-                                     const float* b, const float* m, const float* is, float lo,     \
-                                     float* sg, float* sgx) {                                       \
-    GradSumsRowsT(x, g, rows, c, a, b, m, is, lo, sg, sgx);                                         \
-  }                                                                                                 \
-  HDDNET_CLONES void GradSumsRun##S(const T* x, const T* g, int64_t n, float a, float b, float m,    \
-                                    float is, float lo, float* sg, float* sgx) {                    \
-    GradSumsRunT(x, g, n, a, b, m, is, lo, sg, sgx);                                                \
-  }                                                                                                 \
-  HDDNET_CLONES void GradInputRows##S(const T* x, const T* g, T* dx, int64_t rows, int64_t c,        \
-                                      const float* a, const float* b, const float* m,               \
-                                      const float* is, float lo, const float* kg,                   \
-                                      const float* kgx) {                                           \
-    GradInputRowsT(x, g, dx, rows, c, a, b, m, is, lo, kg, kgx);                                    \
-  }                                                                                                 \
-  HDDNET_CLONES void GradInputRun##S(const T* x, const T* g, T* dx, int64_t n, float a, float b,     \
-                                     float m, float is, float lo, float kg, float kgx) {            \
-    GradInputRunT(x, g, dx, n, a, b, m, is, lo, kg, kgx);                                           \
+// One clone set per element type; overloads, so the callers below pick by pointer type.
+#define HDDNET_KERNELS(T)                                                                            \
+  HDDNET_CLONES void StatsRows(const T* x, int64_t rows, int64_t c, const float* k, float* s, float* q) { \
+    StatsRowsT(x, rows, c, k, s, q);                                                                 \
+  }                                                                                                  \
+  HDDNET_CLONES void StatsRun(const T* x, int64_t n, float k, float* s, float* q) {                  \
+    StatsRunT(x, n, k, s, q);                                                                        \
+  }                                                                                                  \
+  HDDNET_CLONES void ForwardRows(const T* x, T* y, int64_t rows, int64_t c, const float* a,           \
+                                 const float* b, float lo) {                                         \
+    ForwardRowsT(x, y, rows, c, a, b, lo);                                                           \
+  }                                                                                                  \
+  HDDNET_CLONES void ForwardRun(const T* x, T* y, int64_t n, float a, float b, float lo) {           \
+    ForwardRunT(x, y, n, a, b, lo);                                                                  \
+  }                                                                                                  \
+  HDDNET_CLONES void GradSumsRows(const T* x, const T* g, int64_t rows, int64_t c, const float* a,    \
+                                  const float* b, const float* m, const float* is, float lo,         \
+                                  float* sg, float* sgx) {                                           \
+    GradSumsRowsT(x, g, rows, c, a, b, m, is, lo, sg, sgx);                                          \
+  }                                                                                                  \
+  HDDNET_CLONES void GradSumsRun(const T* x, const T* g, int64_t n, float a, float b, float m,        \
+                                 float is, float lo, float* sg, float* sgx) {                        \
+    GradSumsRunT(x, g, n, a, b, m, is, lo, sg, sgx);                                                 \
+  }                                                                                                  \
+  HDDNET_CLONES void GradInputRows(const T* x, const T* g, T* dx, int64_t rows, int64_t c,            \
+                                   const float* a, const float* b, const float* m, const float* is,  \
+                                   float lo, const float* kg, const float* kgx) {                    \
+    GradInputRowsT(x, g, dx, rows, c, a, b, m, is, lo, kg, kgx);                                     \
+  }                                                                                                  \
+  HDDNET_CLONES void GradInputRun(const T* x, const T* g, T* dx, int64_t n, float a, float b,         \
+                                  float m, float is, float lo, float kg, float kgx) {                \
+    GradInputRunT(x, g, dx, n, a, b, m, is, lo, kg, kgx);                                            \
   }
-HDDNET_KERNELS(float, F)
-HDDNET_KERNELS(uint16_t, B)
+HDDNET_KERNELS(float)
+HDDNET_KERNELS(uint16_t)
 #undef HDDNET_KERNELS
 #undef HDDNET_CLONES
-
-// Overloads picking the clone set by element type.
-struct Kernels {
-#define HDDNET_DISPATCH(T, S)                                                                                  \
-  static void StatsRows(const T* x, int64_t r, int64_t c, const float* k, float* s, float* q) {                \
-    StatsRows##S(x, r, c, k, s, q);                                                                            \
-  }                                                                                                            \
-  static void StatsRun(const T* x, int64_t n, float k, float* s, float* q) { StatsRun##S(x, n, k, s, q); }     \
-  static void ForwardRows(const T* x, T* y, int64_t r, int64_t c, const float* a, const float* b, float lo) {  \
-    ForwardRows##S(x, y, r, c, a, b, lo);                                                                      \
-  }                                                                                                            \
-  static void ForwardRun(const T* x, T* y, int64_t n, float a, float b, float lo) {                            \
-    ForwardRun##S(x, y, n, a, b, lo);                                                                          \
-  }                                                                                                            \
-  static void GradSumsRows(const T* x, const T* g, int64_t r, int64_t c, const float* a, const float* b,       \
-                           const float* m, const float* is, float lo, float* sg, float* sgx) {                 \
-    GradSumsRows##S(x, g, r, c, a, b, m, is, lo, sg, sgx);                                                     \
-  }                                                                                                            \
-  static void GradSumsRun(const T* x, const T* g, int64_t n, float a, float b, float m, float is, float lo,     \
-                          float* sg, float* sgx) {                                                             \
-    GradSumsRun##S(x, g, n, a, b, m, is, lo, sg, sgx);                                                         \
-  }                                                                                                            \
-  static void GradInputRows(const T* x, const T* g, T* dx, int64_t r, int64_t c, const float* a,               \
-                            const float* b, const float* m, const float* is, float lo, const float* kg,        \
-                            const float* kgx) {                                                                \
-    GradInputRows##S(x, g, dx, r, c, a, b, m, is, lo, kg, kgx);                                                \
-  }                                                                                                            \
-  static void GradInputRun(const T* x, const T* g, T* dx, int64_t n, float a, float b, float m, float is,      \
-                           float lo, float kg, float kgx) {                                                    \
-    GradInputRun##S(x, g, dx, n, a, b, m, is, lo, kg, kgx);                                                    \
-  }
-  HDDNET_DISPATCH(float, F)
-  HDDNET_DISPATCH(uint16_t, B)
-#undef HDDNET_DISPATCH
-};
 
 // Per-channel sums of two terms: rows(x_offset, rows, acc0, acc1) over channels-last
 // blocks of rows (threads split the rows), run(offset, n, channel, s0, s1) over NCHW runs
@@ -276,15 +239,15 @@ void ForEach(const Layout& l, Rows rows, Run run) {
 template <typename T>
 std::vector<double> Stats(const T* x, const Layout& l, const float* k) {
   return ChannelSums(
-      l, [&](int64_t o, int64_t rows, float* s, float* q) { Kernels::StatsRows(x + o, rows, l.channels, k, s, q); },
-      [&](int64_t o, int64_t n, int64_t ch, float* s, float* q) { Kernels::StatsRun(x + o, n, k[ch], s, q); });
+      l, [&](int64_t o, int64_t rows, float* s, float* q) { StatsRows(x + o, rows, l.channels, k, s, q); },
+      [&](int64_t o, int64_t n, int64_t ch, float* s, float* q) { StatsRun(x + o, n, k[ch], s, q); });
 }
 
 template <typename T>
 void Forward(const T* x, T* y, const Layout& l, const float* a, const float* b, float lo) {
   ForEach(
-      l, [&](int64_t o, int64_t rows) { Kernels::ForwardRows(x + o, y + o, rows, l.channels, a, b, lo); },
-      [&](int64_t o, int64_t ch) { Kernels::ForwardRun(x + o, y + o, l.inner, a[ch], b[ch], lo); });
+      l, [&](int64_t o, int64_t rows) { ForwardRows(x + o, y + o, rows, l.channels, a, b, lo); },
+      [&](int64_t o, int64_t ch) { ForwardRun(x + o, y + o, l.inner, a[ch], b[ch], lo); });
 }
 
 template <typename T>
@@ -293,10 +256,10 @@ std::vector<double> GradSums(const T* x, const T* g, const Layout& l, const floa
   return ChannelSums(
       l,
       [&](int64_t o, int64_t rows, float* sg, float* sgx) {
-        Kernels::GradSumsRows(x + o, g + o, rows, l.channels, a, b, m, is, lo, sg, sgx);
+        GradSumsRows(x + o, g + o, rows, l.channels, a, b, m, is, lo, sg, sgx);
       },
       [&](int64_t o, int64_t n, int64_t ch, float* sg, float* sgx) {
-        Kernels::GradSumsRun(x + o, g + o, n, a[ch], b[ch], m[ch], is[ch], lo, sg, sgx);
+        GradSumsRun(x + o, g + o, n, a[ch], b[ch], m[ch], is[ch], lo, sg, sgx);
       });
 }
 
@@ -306,14 +269,22 @@ void GradInput(const T* x, const T* g, T* dx, const Layout& l, const float* a, c
   ForEach(
       l,
       [&](int64_t o, int64_t rows) {
-        Kernels::GradInputRows(x + o, g + o, dx + o, rows, l.channels, a, b, m, is, lo, kg, kgx);
+        GradInputRows(x + o, g + o, dx + o, rows, l.channels, a, b, m, is, lo, kg, kgx);
       },
       [&](int64_t o, int64_t ch) {
-        Kernels::GradInputRun(x + o, g + o, dx + o, l.inner, a[ch], b[ch], m[ch], is[ch], lo, kg[ch], kgx[ch]);
+        GradInputRun(x + o, g + o, dx + o, l.inner, a[ch], b[ch], m[ch], is[ch], lo, kg[ch], kgx[ch]);
       });
 }
 
 bool IsBf16(const Tensor& t) { return t.scalar_type() == torch::kBFloat16; }
+
+// The two per-channel terms of ChannelSums as double tensors of C.
+std::pair<Tensor, Tensor> SumTensors(const std::vector<double>& sums, int64_t c) {
+  auto first = torch::empty({c}, torch::kFloat64), second = torch::empty({c}, torch::kFloat64);
+  std::copy(sums.begin(), sums.begin() + c, first.data_ptr<double>());
+  std::copy(sums.begin() + c, sums.end(), second.data_ptr<double>());
+  return {first, second};
+}
 template <typename T>
 T* Ptr(const Tensor& t) {
   return reinterpret_cast<T*>(t.data_ptr());
@@ -349,7 +320,8 @@ class BatchNormReluFunction : public torch::autograd::Function<BatchNormReluFunc
     } else {
       Forward(x.data_ptr<float>(), y.data_ptr<float>(), l, scale.data_ptr<float>(), shift.data_ptr<float>(), lo);
     }
-    ctx->save_for_backward({x, weight, bias, mean, invstd});
+    // scale = gamma invstd and shift are all backward needs of gamma and beta.
+    ctx->save_for_backward({x, scale, shift, mean, invstd});
     ctx->saved_data["relu"] = relu;
     return y;
   }
@@ -357,15 +329,13 @@ class BatchNormReluFunction : public torch::autograd::Function<BatchNormReluFunc
   static tensor_list backward(AutogradContext* ctx, tensor_list grad_outputs) {
     const auto saved = ctx->get_saved_variables();
     const Tensor& x = saved[0];
-    const Tensor &weight = saved[1], &bias = saved[2], &mean = saved[3], &invstd = saved[4];
+    const Tensor &scale = saved[1], &shift = saved[2], &mean = saved[3], &invstd = saved[4];
     const bool relu = ctx->saved_data["relu"].toBool();
     const Layout l = LayoutOf(x);
     Tensor g = grad_outputs[0];
     // The gradient must share x's layout and type for the flat indexing.
     g = g.to(x.scalar_type()).contiguous(l.channels_last ? torch::MemoryFormat::ChannelsLast
                                                          : torch::MemoryFormat::Contiguous);
-    Tensor scale, shift;
-    AffineOf(mean, invstd, weight, bias, &scale, &shift);
     const float* a = scale.data_ptr<float>();
     const float* b = shift.data_ptr<float>();
     const float* m = mean.data_ptr<float>();
@@ -374,11 +344,8 @@ class BatchNormReluFunction : public torch::autograd::Function<BatchNormReluFunc
     const std::vector<double> sums =
         IsBf16(x) ? GradSums(Ptr<uint16_t>(x), Ptr<uint16_t>(g), l, a, b, m, is, lo)
                   : GradSums(x.data_ptr<float>(), g.data_ptr<float>(), l, a, b, m, is, lo);
-    const int64_t c = l.channels;
-    const double count = static_cast<double>(x.numel() / c);
-    auto sum_g = torch::empty({c}, torch::kFloat64), sum_gx = torch::empty({c}, torch::kFloat64);
-    std::copy(sums.begin(), sums.begin() + c, sum_g.data_ptr<double>());
-    std::copy(sums.begin() + c, sums.end(), sum_gx.data_ptr<double>());
+    const double count = static_cast<double>(x.numel() / l.channels);
+    const auto [sum_g, sum_gx] = SumTensors(sums, l.channels);
     Tensor dx;
     if (ctx->needs_input_grad(0)) {
       auto k_g = (sum_g / count).to(torch::kFloat32).contiguous();
@@ -393,8 +360,8 @@ class BatchNormReluFunction : public torch::autograd::Function<BatchNormReluFunc
       }
     }
     Tensor d_weight, d_bias;
-    if (ctx->needs_input_grad(1)) d_weight = sum_gx.to(weight.scalar_type());
-    if (ctx->needs_input_grad(2)) d_bias = sum_g.to(bias.scalar_type());
+    if (ctx->needs_input_grad(1)) d_weight = sum_gx.to(torch::kFloat32);
+    if (ctx->needs_input_grad(2)) d_bias = sum_g.to(torch::kFloat32);
     return {dx, d_weight, d_bias, Tensor(), Tensor(), Tensor()};
   }
 };
@@ -423,9 +390,7 @@ Tensor BatchNormRelu(const Tensor& x_in, torch::nn::BatchNorm2dImpl& bn, bool re
     const std::vector<double> sums = IsBf16(x) ? Stats(Ptr<uint16_t>(x), l, first.data_ptr<float>())
                                                : Stats(x.data_ptr<float>(), l, first.data_ptr<float>());
     const double count = static_cast<double>(x.numel() / c);
-    auto s = torch::empty({c}, torch::kFloat64), q = torch::empty({c}, torch::kFloat64);
-    std::copy(sums.begin(), sums.begin() + c, s.data_ptr<double>());
-    std::copy(sums.begin() + c, sums.end(), q.data_ptr<double>());
+    const auto [s, q] = SumTensors(sums, c);
     auto shifted_mean = s / count;
     auto var = torch::clamp(q / count - shifted_mean * shifted_mean, 0.0);  // biased
     auto mean64 = shifted_mean + first.to(torch::kFloat64);

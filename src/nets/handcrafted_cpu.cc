@@ -39,7 +39,7 @@ void FilterRow(const float* img, int64_t h, int64_t w, int64_t y, const float* f
 // accumulators stay in registers over all taps, so each tap costs 2 loads and 16 FMAs
 // (the loop above streams the 80 x W response rows through the cache for every tap).
 // resp has row stride `rs` (W rounded up to 32). `rows` holds the ks input rows around y,
-// each zero-padded by `pad` on the left and up to rs + ks on the right; `live` marks the
+// each zero-padded by `pad` on the left and to rs + ks + 32 floats in all; `live` marks the
 // taps that are non-zero in at least one filter (the circular mask's corners are not).
 constexpr int kFilterBlock = 8;
 constexpr int kPixelBlock = 32;
