@@ -232,12 +232,45 @@ torch::Tensor HybridDescriptorImpl::HandcraftedFeaturesGeneric(const torch::Tens
   return st.flatten(1, 2);
 }
 
+torch::Tensor HybridDescriptorImpl::TrunkOn(const torch::Tensor& x) {
+  torch::Tensor input;
+  {
+    RECORD_USER_SCOPE("hddnet::descriptor.handcrafted");
+    auto hc = BatchNormRelu(HandcraftedFeatures(x), *hc_bn_, /*relu=*/true);
+    // Channels-last convolutions are 1.1-2x faster on this CPU (oneDNN's blocked layout).
+    input = torch::cat({x, hc}, 1).contiguous(torch::MemoryFormat::ChannelsLast);
+  }
+  RECORD_USER_SCOPE("hddnet::descriptor.trunk");
+  return trunk_->forward(input);
+}
+
 torch::Tensor HybridDescriptorImpl::Level(const torch::Tensor& image, int level) {
   auto x = PyramidLevel(image, level, config_.level_factor, config_.level_sigma);
   x = LocalNorm(x, config_.local_norm_size, config_.local_norm_clip);
-  auto hc = BatchNormRelu(HandcraftedFeatures(x), *hc_bn_, /*relu=*/true);
-  // Channels-last convolutions are 1.1-2x faster on this CPU (oneDNN's blocked layout).
-  return trunk_->forward(torch::cat({x, hc}, 1).contiguous(torch::MemoryFormat::ChannelsLast));
+  const int64_t h = x.size(2), w = x.size(3);
+  const int64_t max_rows =
+      std::max<int64_t>(kStripMinRows, strip_pixels_ / std::max<int64_t>(w, 1) / 4 * 4);
+  if (torch::GradMode::is_enabled() || strip_pixels_ <= 0 || h <= max_rows + 2 * kStripHalo)
+    return TrunkOn(x);
+  // Inference on a large level: the hand-crafted block and the trunk run on horizontal
+  // strips, so that their full-resolution activations (41 + 32 + 32 channels, ~1 GB at
+  // 1600x1200) are strip-sized. Each strip reads kStripHalo rows beyond its own on
+  // each side, more than the block's and trunk's receptive-field radius (3 + 11 px),
+  // and starts on a multiple of the trunk's stride (4), so the strips' rows equal the
+  // whole level's exactly (tested). Local normalisation runs on the whole level first:
+  // its window (31 px) is larger than the halo.
+  const int64_t n = (h + max_rows - 1) / max_rows;
+  const int64_t rows = ((h + n - 1) / n + kStride - 1) / kStride * kStride;
+  std::vector<torch::Tensor> parts;
+  for (int64_t r0 = 0; r0 < h; r0 += rows) {
+    const int64_t r1 = std::min(h, r0 + rows);
+    const int64_t a = std::max<int64_t>(0, r0 - kStripHalo), b = std::min(h, r1 + kStripHalo);
+    auto y = TrunkOn(x.slice(2, a, b));
+    // Output row i is centred on input row a + 4 i; this strip owns input rows [r0, r1).
+    const int64_t i0 = (r0 - a) / kStride, i1 = i0 + (r1 - r0 + kStride - 1) / kStride;
+    parts.push_back(y.slice(2, i0, i1));
+  }
+  return torch::cat(parts, 2);
 }
 
 torch::Tensor HybridDescriptorImpl::forward(const torch::Tensor& image) {
@@ -245,6 +278,7 @@ torch::Tensor HybridDescriptorImpl::forward(const torch::Tensor& image) {
   const int64_t w = image.size(3) / DescriptorConfig::kStride;
   std::vector<torch::Tensor> levels;
   for (int l = 0; l < config_.num_levels; ++l) levels.push_back(ResizeBilinear(Level(image, l), h, w));
+  RECORD_USER_SCOPE("hddnet::descriptor.fusion");
   return fusion_->forward(torch::cat(levels, 1));
 }
 

@@ -29,14 +29,24 @@ class HybridDescriptorImpl : public torch::nn::Module {
   torch::Tensor HandcraftedFeaturesGeneric(const torch::Tensor& normalized_image);
 
   const DescriptorConfig& config() const { return config_; }
+  // Inference (no autograd) runs the hand-crafted block and trunk on horizontal strips
+  // of about this many pixels (at least kStripMinRows rows); 0 = whole levels.
+  void set_strip_pixels(int64_t pixels) { strip_pixels_ = pixels; }
+  static constexpr int64_t kDefaultStripPixels = 1 << 19;
 
  private:
   torch::Tensor Level(const torch::Tensor& image, int level);
+  // Hand-crafted block, concatenation with the image and trunk on a normalised level.
+  torch::Tensor TrunkOn(const torch::Tensor& normalized_level);
+  static constexpr int64_t kStripMinRows = 64;
+  static constexpr int64_t kStripHalo = 16;  // > the receptive-field radius, 3 + 11 px
+  static constexpr int64_t kStride = DescriptorConfig::kStride;
   DescriptorConfig config_;
   torch::Tensor filters_;  // buffer: the oriented filter bank
   torch::nn::BatchNorm2d hc_bn_{nullptr};
   torch::nn::Sequential trunk_{nullptr};
   torch::nn::Sequential fusion_{nullptr};
+  int64_t strip_pixels_ = kDefaultStripPixels;
 };
 TORCH_MODULE(HybridDescriptor);
 

@@ -25,7 +25,9 @@ torch::Tensor ConvBlockImpl::forward(const torch::Tensor& x) {
   const int pad = options_.kernel / 2;
   torch::Tensor y = torch::conv2d(x, weight_, bias_, options_.stride, pad);
   if (bn_ && !folded_) return BatchNormRelu(y, *bn_, options_.relu);
-  return options_.relu ? torch::relu(y) : y;
+  if (!options_.relu) return y;
+  // In place without autograd: no second full-size activation per layer at inference.
+  return torch::GradMode::is_enabled() ? torch::relu(y) : y.relu_();
 }
 
 bool ConvBlockImpl::Fold() {

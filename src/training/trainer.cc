@@ -2,7 +2,6 @@
 
 #include <ATen/CPUGeneratorImpl.h>
 #include <torch/torch.h>
-#include <ATen/autocast_mode.h>
 
 #include <algorithm>
 #include <atomic>
@@ -18,6 +17,7 @@
 #include <numeric>
 #include <sstream>
 
+#include "nets/autocast.h"
 #include "nets/descriptor.h"
 #include "nets/hddnet.h"
 #include "nets/model_file.h"
@@ -254,27 +254,7 @@ class StopOnSignals {
   void (*previous_term_)(int);
 };
 
-// bfloat16 autocast on the CPU while it lives (no-op when off). The casts of the weights
-// it caches are dropped at the end, as torch.autocast's exit does: they change every step.
-class CpuAutocast {
- public:
-  explicit CpuAutocast(bool on) : on_(on) {
-    if (!on_) return;
-    previous_ = at::autocast::is_cpu_enabled();
-    at::autocast::set_cpu_enabled(true);
-    at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
-  }
-  ~CpuAutocast() {
-    if (!on_) return;
-    at::autocast::set_cpu_enabled(previous_);
-    if (!previous_) at::autocast::clear_cache();
-  }
-  CpuAutocast(const CpuAutocast&) = delete;
-  CpuAutocast& operator=(const CpuAutocast&) = delete;
-
- private:
-  bool on_, previous_ = false;
-};
+using nets::CpuAutocast;
 
 Tensor HomographyTensor(const std::vector<const Homography*>& hs) {
   auto t = torch::empty({static_cast<int64_t>(hs.size()), 3, 3}, torch::kFloat32);

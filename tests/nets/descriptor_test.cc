@@ -150,6 +150,33 @@ TEST(HybridDescriptor, OutputShapeForBothVariants) {
   }
 }
 
+// Inference on strips (memory-bounded) gives the whole level's map: strip starts on the
+// trunk's stride, halos beyond its receptive field; heights not multiples of 4 included
+// (the internal levels are 1/1.2 and 1/1.44 of the input).
+TEST(HybridDescriptor, StripsEqualWholeLevels) {
+  torch::NoGradGuard g;
+  for (const auto& cfg : {DescriptorConfig::Release(), DescriptorConfig::Paper()}) {
+    HybridDescriptor net(cfg);
+    net->eval();
+    for (int h : {300, 212}) {
+      auto image = testing::SmoothNoise(h, 48, 21);
+      net->set_strip_pixels(0);
+      auto whole = net->forward(image);
+      net->set_strip_pixels(64 * 48);  // 64-row strips: 3-5 strips per level
+      auto strips = net->forward(image);
+      ASSERT_EQ(whole.sizes(), strips.sizes());
+      const float scale = whole.abs().max().item<float>();
+      EXPECT_LT((whole - strips).abs().max().item<float>(), 1e-5 * scale + 1e-6)
+          << DescriptorVariantName(cfg.variant) << " h " << h;
+      // Gradients (training) never take the strip path: same result with autograd on.
+      torch::GradMode::set_enabled(true);
+      auto trained = net->forward(image);
+      torch::GradMode::set_enabled(false);
+      EXPECT_LT((whole - trained).abs().max().item<float>(), 1e-5 * scale + 1e-6);
+    }
+  }
+}
+
 TEST(SampleDescriptors, CellCentresReadTheMapAndAreNormalised) {
   auto map = torch::randn({1, 8, 5, 7});
   // Pixel (4j, 4i) is cell (i, j) exactly; a midpoint averages two cells.
