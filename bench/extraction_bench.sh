@@ -1,43 +1,64 @@
 #!/usr/bin/env bash
-# Extraction speed and peak memory of hddnet_colmap feature_extractor against COLMAP's
-# own CPU SIFT feature_extractor on the same images, in the same run.
-# Usage: bench/extraction_bench.sh [build-dir] [images-per-size] [model-file]
-# Without a model file it uses the default model, or an untrained one (same speed).
-# Writes a Markdown table to stdout.
+# Extraction speed and peak memory of hddnet_colmap feature_extractor's presets against
+# COLMAP's own CPU SIFT feature_extractor on the same images, in the same run, alternating.
+# Usage: bench/extraction_bench.sh [build-dir] [images] [model-file] [rounds] [image-folder]
+#   images:       images per run (default 4); generated scenes unless image-folder is given
+#   model-file:   default: the shipped model, or an untrained one (same speed) without it
+#   image-folder: real images to use instead (the first `images` files, as they are)
+# Environment: THREADS (2), SIZES ("1600x1200"), PRESETS ("default fast release"),
+# FEATURES (2048). Whole process under /usr/bin/time: start-up, reading and database
+# writes included. Writes a Markdown table to stdout; every round is one row per method.
 set -euo pipefail
 BUILD="${1:-build}"
 N="${2:-4}"
 MODEL="${3:-}"
+ROUNDS="${4:-2}"
+FOLDER="${5:-}"
 HC="$BUILD/colmap_plugin/hddnet_colmap"
 THREADS="${THREADS:-2}"
+SIZES="${SIZES:-1600x1200}"
+PRESETS="${PRESETS:-default fast release}"
+FEATURES="${FEATURES:-2048}"
 WORK="$(mktemp -d)"
 trap 'rm -rf "$WORK"' EXIT
-if [ -z "$MODEL" ]; then
-  MODEL="$WORK/untrained.hddnet"
-  "$HC" model_init --output_path "$MODEL" > /dev/null
+MODEL_ARGS=()
+if [ -n "$MODEL" ]; then
+  MODEL_ARGS=(--HDDNetExtraction.model_path "$MODEL")
+elif [ ! -f models/hddnet_default.hddnet ]; then
+  "$HC" model_init --output_path "$WORK/untrained.hddnet" > /dev/null
+  MODEL_ARGS=(--HDDNetExtraction.model_path "$WORK/untrained.hddnet"
+              --HDDNetExtraction.allow_untrained_model 1)
 fi
 TIME() { /usr/bin/time -f "%e %M" -o "$WORK/time" "$@" > "$WORK/log" 2>&1 || { cat "$WORK/log"; exit 1; }; cat "$WORK/time"; }
 
-echo "| image size | method | s / image | peak RSS (MB) | time vs COLMAP SIFT |"
-echo "|---|---|---|---|---|"
-for SIZE in 640x480 1600x1200; do
+echo "| image size | round | method | s / image | peak RSS (MB) | time vs COLMAP SIFT |"
+echo "|---|---|---|---|---|---|"
+for SIZE in $SIZES; do
   W="${SIZE%x*}"; H="${SIZE#*x}"
-  "$HC" generate_scene --output_path "$WORK/$SIZE" --num_images "$N" --width "$W" --height "$H" > /dev/null
-  read -r SIFT_S SIFT_KB < <(TIME colmap feature_extractor --database_path "$WORK/$SIZE/sift.db" \
-      --image_path "$WORK/$SIZE/images" --SiftExtraction.use_gpu 0 \
-      --SiftExtraction.num_threads "$THREADS")
-  SIFT_PER=$(echo "$SIFT_S / $N" | bc -l)
-  printf "| %s | colmap SIFT (CPU, %s threads) | %.3f | %d | 1.00 |\n" "$SIZE" "$THREADS" "$SIFT_PER" $((SIFT_KB / 1024))
-  for MODE in multi single; do
-    EXTRA=()
-    [ "$MODE" = single ] && EXTRA=(--HDDNetExtraction.single_scale 1)
-    read -r S KB < <(TIME "$HC" feature_extractor --database_path "$WORK/$SIZE/hddnet_$MODE.db" \
-        --image_path "$WORK/$SIZE/images" --HDDNetExtraction.model_path "$MODEL" \
-        --HDDNetExtraction.allow_untrained_model 1 --HDDNetExtraction.num_threads "$THREADS" \
-        "${EXTRA[@]}")
-    PER=$(echo "$S / $N" | bc -l)
-    printf "| %s | hddnet %s-scale | %.3f | %d | %.2f |\n" "$SIZE" "$MODE" "$PER" $((KB / 1024)) "$(echo "$S / $SIFT_S" | bc -l)"
+  IMAGES="$WORK/$SIZE/images"
+  if [ -n "$FOLDER" ]; then
+    mkdir -p "$IMAGES"
+    find "$FOLDER" -maxdepth 1 -type f | sort | head -n "$N" | while read -r f; do cp "$f" "$IMAGES/"; done
+    SIZE="$(basename "$FOLDER")"
+  else
+    "$HC" generate_scene --output_path "$WORK/$SIZE" --num_images "$N" --width "$W" --height "$H" > /dev/null
+  fi
+  for ROUND in $(seq 1 "$ROUNDS"); do
+    rm -f "$WORK"/*.db
+    read -r SIFT_S SIFT_KB < <(TIME colmap feature_extractor --database_path "$WORK/sift.db" \
+        --image_path "$IMAGES" --SiftExtraction.use_gpu 0 \
+        --SiftExtraction.num_threads "$THREADS" --SiftExtraction.max_num_features "$FEATURES")
+    printf "| %s | %d | COLMAP SIFT (CPU) | %.2f | %d | 1.00 |\n" "$SIZE" "$ROUND" \
+        "$(echo "$SIFT_S / $N" | bc -l)" $((SIFT_KB / 1024))
+    for PRESET in $PRESETS; do
+      read -r S KB < <(TIME "$HC" feature_extractor --database_path "$WORK/hddnet_$PRESET.db" \
+          --image_path "$IMAGES" "${MODEL_ARGS[@]}" --HDDNetExtraction.preset "$PRESET" \
+          --HDDNetExtraction.num_threads "$THREADS" --HDDNetExtraction.max_num_features "$FEATURES")
+      printf "| %s | %d | hddnet, preset %s | %.2f | %d | %.2f |\n" "$SIZE" "$ROUND" "$PRESET" \
+          "$(echo "$S / $N" | bc -l)" $((KB / 1024)) "$(echo "$S / $SIFT_S" | bc -l)"
+    done
   done
 done
 echo
-echo "$N images per size (synthetic scenes from 'hddnet_colmap generate_scene'), $THREADS threads, times include start-up, image reading and database writes; $(nproc) cores, $(date -u +%Y-%m-%d)."
+echo "$N images per run, $THREADS threads, $FEATURES keypoints (COLMAP: --SiftExtraction.max_num_features $FEATURES); whole process (start-up, reading, database writes); $(nproc) cores, $(date -u '+%Y-%m-%d %H:%M') UTC."
+echo "Per stage and per operator, warm: build/bench/hddnet_extraction_profile --image FILE [--HDDNetExtraction.preset P]."

@@ -38,28 +38,12 @@ int RunFeatureExtractor(int argc, char** argv) {
            "folder of masks <mask_path>/<image name>.png; 0 = no keypoints");
   opts.AddBool("ImageReader.apply_exif_orientation", &r.apply_exif_orientation,
                "rotate images by their EXIF orientation (COLMAP 3.8 does not)");
-  opts.Add("HDDNetExtraction.max_num_features", &e.max_num_features, "keypoints per image");
-  opts.Add("HDDNetExtraction.max_image_size", &e.max_image_size,
-           "longer side for the networks; larger images are downscaled");
-  opts.Add("HDDNetExtraction.model_path", &e.model_path,
-           "model file (default: models/hddnet_default.hddnet of the build or install tree)");
-  opts.Add("HDDNetExtraction.num_threads", &e.num_threads, "threads (-1: all cores)");
-  opts.AddBool("HDDNetExtraction.use_gpu", &e.use_gpu, "CUDA (LibTorch built with CUDA only)");
-  opts.Add("HDDNetExtraction.pyramid_factor", &e.pyramid_factor, "scale factor between levels");
-  opts.Add("HDDNetExtraction.num_levels_down", &e.num_levels_down, "pyramid levels below the image");
-  opts.Add("HDDNetExtraction.num_levels_up", &e.num_levels_up, "pyramid levels above the image");
-  opts.AddBool("HDDNetExtraction.single_scale", &e.single_scale,
-               "the image alone, no pyramid (Key.Net-TI style)");
-  opts.AddBool("HDDNetExtraction.describe_each_level", &e.describe_each_level,
-               "describe keypoints on their own level (1, the release) or all on the input "
-               "image's map (0: one descriptor pass, ~4x cheaper)");
-  opts.AddBool("HDDNetExtraction.subpixel_refinement", &e.subpixel_refinement,
-               "sub-pixel keypoints from a quadratic fit of the score map (0: integer "
-               "pixels of each level, the release)");
-  opts.Add("HDDNetExtraction.nms_size", &e.nms_size, "non-maximum suppression window (odd, px)");
-  opts.Add("HDDNetExtraction.border_size", &e.border_size, "border without keypoints (px)");
-  opts.AddBool("HDDNetExtraction.allow_untrained_model", &e.allow_untrained_model,
-               "accept a model with random weights (smoke tests only)");
+  try {
+    opts.AddExtractionOptions(argc, argv, &e);
+  } catch (const Error& ex) {
+    std::cerr << "ERROR: " << ex.what() << "\n";
+    return 2;
+  }
   opts.Add("batch_size", &o.batch_size, "images per database transaction");
   opts.AddBool("overwrite", &o.overwrite,
                "re-extract images that already have features (of other settings or kinds)");

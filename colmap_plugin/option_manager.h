@@ -6,6 +6,8 @@
 #include <sstream>
 #include <string>
 
+#include "features/extractor.h"
+
 namespace hddnet {
 
 class OptionManager {
@@ -28,6 +30,9 @@ class OptionManager {
                         help.c_str());
   }
   void AddBool(const std::string& name, bool* value, const std::string& help);
+  // The --HDDNetExtraction.* options (as COLMAP's AddExtractionOptions), after applying
+  // the --HDDNetExtraction.preset found in argv. Throws Error for an unknown preset.
+  void AddExtractionOptions(int argc, char** argv, HDDNetExtractionOptions* options);
 
   // Returns false when the command should exit: after -h (exit_code 0) or a parse error
   // (printed, exit_code 2).
@@ -37,6 +42,7 @@ class OptionManager {
  private:
   std::string command_;
   boost::program_options::options_description desc_;
+  std::string extraction_preset_;
 };
 
 }  // namespace hddnet

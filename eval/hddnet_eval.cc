@@ -45,6 +45,10 @@ int RunHomography(int argc, char** argv) {
   std::string dataset, output, methods_text = "hddnet,colmap_sift,opencv_sift";
   std::string budgets_text = "100,500,1000", thresholds_text = "1,2,3,4,5,6,7,8,9,10";
   HDDNetMethodOptions hddnet_options;
+  HDDNetExtractionOptions& hx = hddnet_options.extraction;
+  // Read before the parse: the preset sets the scheme options' defaults.
+  std::string preset = FindOptionValue(argc, argv, "preset", "default");
+  ApplyHDDNetPreset(preset, &hddnet_options);
   ColmapSiftOptions colmap_options;
   OpenCvSiftOptions opencv_options;
   DatasetEvalOptions options;
@@ -83,14 +87,26 @@ int RunHomography(int argc, char** argv) {
        "skip sequences with an image larger than 1600x1200 (D2-Net rule)")
       ("num_images", po::value(&options.dataset.num_images)->default_value(6),
        "images per sequence")
-      ("model_path", po::value(&hddnet_options.model_path)->default_value(""),
+      ("preset", po::value(&preset)->default_value(preset),
+       "HDD-Net extraction preset (default, release, fast); the scheme options below "
+       "override it")
+      ("model_path", po::value(&hx.model_path)->default_value(""),
        "HDD-Net model file (empty = the default model)")
-      ("allow_untrained_model", po::value(&hddnet_options.allow_untrained_model)->default_value(false),
+      ("allow_untrained_model", po::value(&hx.allow_untrained_model)->default_value(false),
        "accept a model with random weights (its results are labelled hddnet-UNTRAINED)")
-      ("single_scale", po::value(&hddnet_options.single_scale)->default_value(false),
+      ("single_scale", po::value(&hx.single_scale)->default_value(hx.single_scale),
        "HDD-Net on the input scale only")
+      ("num_levels_up", po::value(&hx.num_levels_up)->default_value(hx.num_levels_up),
+       "HDD-Net pyramid levels above the image")
+      ("num_levels_down", po::value(&hx.num_levels_down)->default_value(hx.num_levels_down),
+       "HDD-Net pyramid levels below the image")
+      ("describe_each_level",
+       po::value(&hx.describe_each_level)->default_value(hx.describe_each_level),
+       "HDD-Net descriptor on every level (1) or once on the input image (0)")
+      ("precision", po::value(&hx.precision)->default_value(hx.precision),
+       "HDD-Net convolutions: auto, fp32 or bf16")
       ("subpixel_refinement",
-       po::value(&hddnet_options.subpixel_refinement)->default_value(true),
+       po::value(&hx.subpixel_refinement)->default_value(hx.subpixel_refinement),
        "HDD-Net keypoints refined to sub-pixel positions on the score map (0: integer "
        "pixels of each pyramid level, the release)")
       ("colmap", po::value(&colmap_options.colmap_executable)->default_value("colmap"),
@@ -119,7 +135,7 @@ int RunHomography(int argc, char** argv) {
   options.dataset.Check();
   const std::vector<int> budgets = ParseIntList(budgets_text, "--num_features");
   HDDNET_CHECK(!budgets.empty(), "--num_features is empty");
-  hddnet_options.num_threads = num_threads;
+  hx.num_threads = num_threads;
   hddnet_options.budgets = budgets;
   colmap_options.num_threads = num_threads;
 

@@ -9,6 +9,7 @@
 #       [--build_path build] [--max_num_features 2048] [--max_image_size 1600]
 #       [--model_path models/hddnet_default.hddnet] [--num_threads N]
 #       [--allow_untrained_model 0|1]   (smoke runs only: the row is labelled UNTRAINED)
+#       [--preset default|release|fast]  (HDD-Net extraction preset, README)
 #
 # A scene is a folder with images/ (or images directly) and optionally gt_dense_cameras/
 # (Strecha *.camera files) or sparse_gt/ (a COLMAP text model). Writes OUT/results.md,
@@ -19,7 +20,7 @@
 set -euo pipefail
 
 OUT=""; SCENES=""; METHODS="sift hddnet"; BUILD="build"; MAXF=2048; MAXSIZE=1600
-MODEL=""; THREADS=$(nproc); UNTRAINED=0
+MODEL=""; THREADS=$(nproc); UNTRAINED=0; PRESET=default
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --output_path) OUT="$2"; shift 2 ;;
@@ -31,7 +32,8 @@ while [[ $# -gt 0 ]]; do
     --model_path) MODEL="$2"; shift 2 ;;
     --num_threads) THREADS="$2"; shift 2 ;;
     --allow_untrained_model) UNTRAINED="$2"; shift 2 ;;
-    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    --preset) PRESET="$2"; shift 2 ;;
+    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
 done
@@ -91,6 +93,7 @@ for scene in $SCENES; do
           --image_list_path "$w/image_list.txt" --HDDNetExtraction.model_path "$MODEL" \
           --HDDNetExtraction.max_num_features "$MAXF" --HDDNetExtraction.max_image_size "$MAXSIZE" \
           --HDDNetExtraction.num_threads "$THREADS" --HDDNetExtraction.allow_untrained_model "$UNTRAINED" \
+          --HDDNetExtraction.preset "$PRESET" \
           || status="failed: extraction"
         t1=$(now); t_ext=$(elapsed "$t0" "$t1")
         [[ "$status" == ok ]] && { stage "$log" "$HDD" exhaustive_matcher --database_path "$db" \
@@ -146,7 +149,7 @@ done
   echo
   echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED\`"
   echo
-  echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL"
+  echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL, preset $PRESET"
   echo
   echo "| scene | method | images | registered | sparse points | observations | track length | obs/image | reproj. error (px) | inlier pairs | inlier matches | median position error (% of scene) | median rotation error (deg) | extraction (s) | matching (s) | verification (s) | mapper (s) | status |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"

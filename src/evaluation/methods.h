@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "features/extractor.h"
 #include "features/types.h"
 
 namespace hddnet {
@@ -57,15 +58,16 @@ FeatureDescriptors NormalizeUint8Descriptors(const std::vector<uint8_t>& data, i
 
 // HDD-Net through the library's FeatureExtractor (features/extractor.h).
 struct HDDNetMethodOptions {
-  std::string model_path;  // empty = the default model
-  int num_threads = -1;
-  bool allow_untrained_model = false;  // random weights: smoke tests only
-  bool single_scale = false;
-  bool subpixel_refinement = true;  // HDDNetExtractionOptions::subpixel_refinement
+  // The extractor's options as the feature_extractor command has them (model, threads,
+  // scheme); max_num_features is replaced by each requested budget.
+  HDDNetExtractionOptions extraction;
   // Budgets the evaluation will ask for: each image is extracted once for all of them
   // (FeatureExtractor::ExtractBudgets) instead of once per budget.
   std::vector<int> budgets;
 };
+// options->extraction.ApplyPreset(name); throws Error without the HDD-Net extractor
+// when name is not "default".
+void ApplyHDDNetPreset(const std::string& name, HDDNetMethodOptions* options);
 // Throws Error when the library was built without the HDD-Net extractor.
 std::unique_ptr<LocalFeatureMethod> CreateHDDNetMethod(const HDDNetMethodOptions& options);
 bool HaveHDDNetMethod();

@@ -18,14 +18,8 @@ class HDDNetMethod : public LocalFeatureMethod {
   explicit HDDNetMethod(const HDDNetMethodOptions& options) : options_(options) {
     // Fail early (bad path, untrained model refused) rather than at the first image.
     try {
-      HDDNetExtractionOptions o;
-      o.model_path = options_.model_path;
-      o.num_threads = options_.num_threads;
-      o.allow_untrained_model = options_.allow_untrained_model;
-      o.single_scale = options_.single_scale;
-      o.subpixel_refinement = options_.subpixel_refinement;
-      o.Check();
-      extractor_ = FeatureExtractor::Create(o);
+      options_.extraction.Check();
+      extractor_ = FeatureExtractor::Create(options_.extraction);
     } catch (const Error& e) {
       throw Error(Msg("method hddnet: ", e.what(),
                       " (hddnet_eval options: --model_path, --allow_untrained_model)"));
@@ -40,8 +34,7 @@ class HDDNetMethod : public LocalFeatureMethod {
     const nets::ModelFileInfo& info = extractor_->model_info();
     return Msg("HDD-Net FeatureExtractor, model '", info.path, "' (hash ", info.hash, ", ",
                info.IsTrained() ? "trained" : "UNTRAINED: random weights", "), descriptor ",
-               extractor_->descriptor_type(), options_.single_scale ? ", single scale" : "",
-               options_.subpixel_refinement ? ", sub-pixel keypoints" : ", integer keypoints");
+               extractor_->descriptor_type(), ", ", options_.extraction.SchemeText());
   }
 
   // The per-level quotas depend on the budget, so the top 100 of a 1000-point extraction
@@ -83,6 +76,10 @@ class HDDNetMethod : public LocalFeatureMethod {
 }  // namespace
 
 bool HaveHDDNetMethod() { return true; }
+
+void ApplyHDDNetPreset(const std::string& name, HDDNetMethodOptions* options) {
+  options->extraction.ApplyPreset(name);
+}
 
 std::unique_ptr<LocalFeatureMethod> CreateHDDNetMethod(const HDDNetMethodOptions& options) {
   return std::make_unique<HDDNetMethod>(options);

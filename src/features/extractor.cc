@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "features/keypoint_selection.h"
+#include "nets/autocast.h"
 #include "nets/hddnet.h"
 #include "nets/model_file.h"
 #include "util/allocator.h"
@@ -29,8 +30,47 @@ void HDDNetExtractionOptions::Check() const {
                "--HDDNetExtraction.num_levels_up must be in [0, 3]");
   HDDNET_CHECK(nms_size >= 1 && nms_size % 2 == 1, "--HDDNetExtraction.nms_size must be odd");
   HDDNET_CHECK(border_size >= 0, "--HDDNetExtraction.border_size must be >= 0");
+  HDDNET_CHECK(precision == "auto" || precision == "fp32" || precision == "bf16",
+               "--HDDNetExtraction.precision must be auto, fp32 or bf16, got '", precision, "'");
+  HDDNET_CHECK(!use_gpu || precision != "bf16",
+               "--HDDNetExtraction.precision bf16 is for the CPU (use fp32 with use_gpu)");
   HDDNET_CHECK(!use_gpu || torch::cuda::is_available(),
                "--HDDNetExtraction.use_gpu 1: this build's LibTorch has no CUDA device");
+}
+
+std::string HDDNetExtractionOptions::ResolvedPrecision() const {
+  if (precision != "auto") return precision;
+  if (use_gpu) return "fp32";
+  __builtin_cpu_init();
+  const bool native_bf16 =
+      __builtin_cpu_supports("avx512bf16") || __builtin_cpu_supports("amx-bf16");
+  return native_bf16 ? "bf16" : "fp32";
+}
+
+std::vector<std::string> HDDNetExtractionOptions::PresetNames() {
+  return {"default", "release", "fast"};
+}
+
+void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
+  const HDDNetExtractionOptions d;
+  pyramid_factor = d.pyramid_factor;
+  num_levels_down = d.num_levels_down;
+  num_levels_up = d.num_levels_up;
+  single_scale = d.single_scale;
+  describe_each_level = d.describe_each_level;
+  precision = d.precision;
+  if (name == "default") return;
+  if (name == "release") {
+    num_levels_up = 1;
+    precision = "fp32";
+  } else if (name == "fast") {
+    describe_each_level = false;
+    precision = "bf16";
+  } else {
+    std::string known;
+    for (const auto& n : PresetNames()) known += (known.empty() ? "" : ", ") + n;
+    throw Error(Msg("--HDDNetExtraction.preset: unknown preset '", name, "' (known: ", known, ")"));
+  }
 }
 
 std::string HDDNetExtractionOptions::FeatureAffectingText() const {
@@ -42,6 +82,21 @@ std::string HDDNetExtractionOptions::FeatureAffectingText() const {
      << ";nms_size=" << nms_size << ";border_size=" << border_size
      << ";describe_each_level=" << describe_each_level
      << ";subpixel_refinement=" << subpixel_refinement;
+  // Resolved, and absent at fp32: databases written before the option existed resume.
+  if (ResolvedPrecision() != "fp32") os << ";precision=" << ResolvedPrecision();
+  return os.str();
+}
+
+std::string HDDNetExtractionOptions::SchemeText() const {
+  std::ostringstream os;
+  if (single_scale) {
+    os << "single scale";
+  } else {
+    os << "pyramid x" << pyramid_factor << " (" << num_levels_up << " up, " << num_levels_down
+       << " down), descriptor " << (describe_each_level ? "on each level" : "on the input image");
+  }
+  os << ", " << (subpixel_refinement ? "sub-pixel" : "integer") << " keypoints, "
+     << ResolvedPrecision() << (precision == "auto" ? " (auto)" : "");
   return os.str();
 }
 
@@ -82,6 +137,7 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       std::cerr << "WARNING: model '" << path << "' is UNTRAINED (random weights) for: "
                 << info_.UntrainedParts() << "; features are not meaningful\n";
     }
+    bf16_ = options_.ResolvedPrecision() == "bf16";
     model_->eval();
     nets::FoldBatchNorm(model_);
     if (options_.use_gpu) {
@@ -113,7 +169,14 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     HDDNET_CHECK(!budgets.empty(), "ExtractBudgets: no budgets given");
     for (int b : budgets) HDDNET_CHECK(b >= 1, "ExtractBudgets: budget ", b, " is not >= 1");
     torch::InferenceMode inference;
-    const std::vector<Level> levels = BuildPyramid(gray);
+    nets::CpuAutocast autocast(bf16_);
+    // Named scopes: what bench/extraction_profile.cc reports per stage (free when no
+    // profiler runs).
+    std::vector<Level> levels;
+    {
+      RECORD_USER_SCOPE("hddnet::extract.pyramid");
+      levels = BuildPyramid(gray);
+    }
     std::vector<double> areas;
     for (const auto& l : levels) areas.push_back(static_cast<double>(l.image.total()));
 
@@ -122,7 +185,12 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     std::vector<size_t> counts(levels.size());
     for (size_t l = 0; l < levels.size(); ++l) {
       inputs[l] = ToTensor(levels[l].image).to(device_);
-      auto score = model_->detector->forward(inputs[l]).to(torch::kCPU).contiguous();
+      torch::Tensor score;
+      {
+        RECORD_USER_SCOPE("hddnet::extract.detector");
+        score = model_->detector->forward(inputs[l]).to(torch::kCPU, torch::kFloat32).contiguous();
+      }
+      RECORD_USER_SCOPE("hddnet::extract.peaks");
       cv::Mat smap(levels[l].image.rows, levels[l].image.cols, CV_32FC1, score.data_ptr<float>());
       peaks[l] = FindLocalMaxima(smap, options_.nms_size, options_.border_size);
       // Refined first, so the mask sees the position the keypoint gets.
@@ -154,6 +222,7 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
         acc[0][i][0] = static_cast<float>((peaks[l][i].x + peaks[l][i].dx + 0.5) * rx - 0.5);
         acc[0][i][1] = static_cast<float>((peaks[l][i].y + peaks[l][i].dy + 0.5) * ry - 0.5);
       }
+      RECORD_USER_SCOPE("hddnet::extract.descriptor");
       torch::Tensor dense;
       if (dl != base) {
         dense = model_->descriptor->forward(inputs[l]);
@@ -161,7 +230,10 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
         if (!base_dense.defined()) base_dense = model_->descriptor->forward(inputs[base]);
         dense = base_dense;
       }
-      level_desc[l] = nets::SampleDescriptors(dense, pts.to(device_))[0].to(torch::kCPU).contiguous();
+      // Sampled and normalised in float (bf16 maps included).
+      level_desc[l] = nets::SampleDescriptors(dense.to(torch::kFloat32), pts.to(device_))[0]
+                          .to(torch::kCPU)
+                          .contiguous();
     }
 
     keypoints->assign(budgets.size(), {});
@@ -296,6 +368,7 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
   nets::ModelFileInfo info_;
   nets::HDDNet model_{nullptr};
   torch::Device device_{torch::kCPU};
+  bool bf16_ = false;
 };
 
 }  // namespace

@@ -25,10 +25,13 @@ struct HDDNetExtractionOptions {
   // Threads for the networks; -1 = all cores.
   int num_threads = -1;
   bool use_gpu = false;  // only when built against a CUDA LibTorch
-  // Extraction pyramid (release: factor sqrt(2), 5 down, 1 up).
+  // Extraction pyramid: factor sqrt(2), 5 levels down. The release also computes one
+  // level up (x sqrt(2), twice the image's area); with the models trained here that level
+  // costs half of the work and lowers accuracy (README, "Extraction presets"), so the
+  // default has none.
   double pyramid_factor = 1.4142135623730951;
   int num_levels_down = 5;
-  int num_levels_up = 1;
+  int num_levels_up = 0;
   // Single-scale: only the (possibly downscaled) input image, no pyramid at all.
   bool single_scale = false;
   // Run the descriptor on every pyramid level and describe each keypoint on its own
@@ -40,14 +43,31 @@ struct HDDNetExtractionOptions {
   // maximum (RefinePeaks). The release keeps integer level pixels; its effect on
   // accuracy is measured with eval/ (models/README.md).
   bool subpixel_refinement = true;
+  // "fp32", "bf16" (the networks' convolutions in bfloat16, CPU autocast: fast with
+  // AVX512-BF16 or AMX, emulated and slow without), or "auto": bf16 where the CPU has
+  // AVX512-BF16 or AMX-BF16, else fp32. On Oxford-affine bf16 changed no group's MMA by
+  // more than 0.001 (README, "Extraction presets").
+  std::string precision = "auto";
+  // The precision "auto" resolves to on this machine ("fp32" or "bf16").
+  std::string ResolvedPrecision() const;
   int nms_size = 15;     // odd, window side in pixels of each level
   int border_size = 15;  // pixels of each level's border without keypoints
   // Refuse models with random weights unless this is set (tests, smoke runs).
   bool allow_untrained_model = false;
 
+  // Named schemes, applied over the pyramid, description and precision options:
+  //   "default": the defaults above;
+  //   "release": the authors' extraction (1 level up, descriptor on each level, fp32);
+  //   "fast":    no level up, one descriptor pass on the input image.
+  // Other options keep their values. Throws Error naming the known presets.
+  void ApplyPreset(const std::string& name);
+  static std::vector<std::string> PresetNames();
+
   void Check() const;  // throws Error naming the bad option
   // Canonical text of the options that change the features (for resume checks).
   std::string FeatureAffectingText() const;
+  // The pyramid and description scheme in words, for logs and reports.
+  std::string SchemeText() const;
 };
 
 class FeatureExtractor {

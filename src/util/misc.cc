@@ -103,4 +103,19 @@ std::string FindDefaultModelFile(const std::string& file_name) {
   return "";
 }
 
+std::string FindOptionValue(int argc, char** argv, const std::string& name,
+                            const std::string& fallback) {
+  std::string value = fallback;
+  const std::string flag = "--" + name;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == flag && i + 1 < argc) {
+      value = argv[++i];
+    } else if (arg.rfind(flag + "=", 0) == 0) {
+      value = arg.substr(flag.size() + 1);
+    }
+  }
+  return value;
+}
+
 }  // namespace hddnet

@@ -19,6 +19,12 @@ std::string ReadFileToString(const std::string& path);
 // half a file.
 void WriteFileAtomic(const std::string& path, const std::string& content);
 
+// The value of option `name` ("--name value" or "--name=value") in a command line, or
+// `fallback` when absent (the last occurrence wins, as in Boost.Program_options). For
+// options that set other options' defaults, e.g. a preset, before the full parse.
+std::string FindOptionValue(int argc, char** argv, const std::string& name,
+                            const std::string& fallback);
+
 // Finds a default model file by name: the build tree's models/, then the install tree's.
 // Returns "" when neither has it.
 std::string FindDefaultModelFile(const std::string& file_name);

@@ -34,6 +34,36 @@ TEST(HddnetColmapCommand, HelpListsCommandsAndOptionsWithDefaults) {
   EXPECT_NE(RunHddnetColmap("feature_extractor --bogus 1").out.find("bogus"), std::string::npos);
 }
 
+// A preset sets the scheme options' defaults (shown by -h); explicit options override it,
+// whatever their order; an unknown preset is a usage error naming the known ones.
+TEST(HddnetColmapCommand, PresetSetsDefaultsAndExplicitOptionsWin) {
+  const auto def = RunHddnetColmap("feature_extractor -h");
+  EXPECT_NE(def.out.find("--HDDNetExtraction.preset arg (=default)"), std::string::npos);
+  EXPECT_NE(def.out.find("--HDDNetExtraction.num_levels_up arg (=0)"), std::string::npos);
+  EXPECT_NE(def.out.find("--HDDNetExtraction.precision arg (=auto)"), std::string::npos);
+  const auto rel = RunHddnetColmap("feature_extractor -h --HDDNetExtraction.preset release");
+  EXPECT_NE(rel.out.find("--HDDNetExtraction.num_levels_up arg (=1)"), std::string::npos) << rel.out;
+  EXPECT_NE(rel.out.find("--HDDNetExtraction.precision arg (=fp32)"), std::string::npos);
+  const auto fast = RunHddnetColmap(
+      "feature_extractor --HDDNetExtraction.num_levels_up 2 -h --HDDNetExtraction.preset=fast");
+  EXPECT_NE(fast.out.find("--HDDNetExtraction.describe_each_level arg (=0)"), std::string::npos);
+  // -h prints defaults; the explicit value is what the run would use (parsed, not shown):
+  // check it through a run that fails on it instead.
+  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "preset_command";
+  fs::remove_all(dir);
+  fs::create_directories(dir / "images");
+  const auto bad_levels = RunHddnetColmap(
+      "feature_extractor --database_path " + (dir / "x.db").string() + " --image_path " +
+      (dir / "images").string() + " --HDDNetExtraction.preset release "
+      "--HDDNetExtraction.num_levels_up 9");
+  EXPECT_NE(bad_levels.code, 0);
+  EXPECT_NE(bad_levels.out.find("num_levels_up"), std::string::npos) << bad_levels.out;
+  EXPECT_FALSE(fs::exists(dir / "x.db"));  // refused before any database is created
+  const auto unknown = RunHddnetColmap("feature_extractor --HDDNetExtraction.preset quick");
+  EXPECT_EQ(unknown.code, 2);
+  EXPECT_NE(unknown.out.find("known: default, release, fast"), std::string::npos) << unknown.out;
+}
+
 TEST(HddnetColmapCommand, ExitStatusReflectsTheRun) {
   const fs::path root = fs::path(HDDNET_TEST_TMP_DIR) / "colmap_plugin";
   fs::remove_all(root);

@@ -44,16 +44,16 @@ std::string BlobImage() {
 // The blob model, explicitly allowed although untrained.
 HDDNetMethodOptions BlobModelOptions() {
   HDDNetMethodOptions options;
-  options.model_path = ModelPath();
-  options.allow_untrained_model = true;
-  options.num_threads = 2;
+  options.extraction.model_path = ModelPath();
+  options.extraction.allow_untrained_model = true;
+  options.extraction.num_threads = 2;
   return options;
 }
 
 TEST(HDDNetMethod, RefusesAnUntrainedModelUnlessAllowed) {
   ASSERT_TRUE(HaveHDDNetMethod());
   HDDNetMethodOptions options;
-  options.model_path = ModelPath();
+  options.extraction.model_path = ModelPath();
   try {
     CreateHDDNetMethod(options);
     FAIL() << "expected an Error";

@@ -153,7 +153,7 @@ TEST(Methods, HDDNetMethodAvailability) {
     return;
   }
   HDDNetMethodOptions options;
-  options.model_path = kTmp + "/no_such_model.hddnet";
+  options.extraction.model_path = kTmp + "/no_such_model.hddnet";
   EXPECT_THROW(CreateHDDNetMethod(options), Error);
 }
 

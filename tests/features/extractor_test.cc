@@ -110,25 +110,31 @@ TEST(Extractor, SubpixelRefinementLocatesOffGridBlobs) {
 }
 
 TEST(Extractor, MultiScaleKeypointsCarryTheirLevelScaleInOriginalPixels) {
-  auto ex = FeatureExtractor::Create(TestOptions());
-  const cv::Mat img = BlobImage(320, 240, {{80.3, 120.6, 2.0}, {220.7, 110.2, 8.0}});
-  FeatureKeypoints kps;
-  FeatureDescriptors desc;
-  ex->Extract(img, cv::Mat(), &kps, &desc);
-  ASSERT_FALSE(kps.empty());
-  // Level l of the release pyramid (1 up-level) spans sqrt(2)^(l - 1) original pixels,
-  // up to the rounding of level sizes.
-  std::set<int> levels;
-  for (const auto& k : kps) {
-    EXPECT_NEAR(k.scale, std::pow(std::sqrt(2.0), k.level - 1), 0.02 * k.scale) << k.level;
-    levels.insert(k.level);
-  }
-  EXPECT_GE(levels.size(), 3u);  // really multi-scale
-  // Both blobs are found, within one level pixel of their centre (COLMAP convention).
-  for (auto [x, y] : {std::pair{80.3, 120.6}, std::pair{220.7, 110.2}}) {
-    const auto* k = Nearest(kps, x + 0.5, y + 0.5);
-    ASSERT_TRUE(k);
-    EXPECT_LT(std::hypot(k->x - (x + 0.5), k->y - (y + 0.5)), k->scale) << x << "," << y;
+  for (const std::string preset : {"default", "release"}) {
+    auto o = TestOptions();
+    o.ApplyPreset(preset);
+    auto ex = FeatureExtractor::Create(o);
+    const cv::Mat img = BlobImage(320, 240, {{80.3, 120.6, 2.0}, {220.7, 110.2, 8.0}});
+    FeatureKeypoints kps;
+    FeatureDescriptors desc;
+    ex->Extract(img, cv::Mat(), &kps, &desc);
+    ASSERT_FALSE(kps.empty());
+    // Level l spans sqrt(2)^(l - num_levels_up) original pixels (the release has 1
+    // up-level, the default none), up to the rounding of level sizes.
+    std::set<int> levels;
+    for (const auto& k : kps) {
+      EXPECT_NEAR(k.scale, std::pow(std::sqrt(2.0), k.level - o.num_levels_up), 0.02 * k.scale)
+          << preset << " level " << k.level;
+      levels.insert(k.level);
+    }
+    EXPECT_GE(levels.size(), 3u) << preset;  // really multi-scale
+    // Both blobs are found, within one level pixel of their centre (COLMAP convention).
+    for (auto [x, y] : {std::pair{80.3, 120.6}, std::pair{220.7, 110.2}}) {
+      const auto* k = Nearest(kps, x + 0.5, y + 0.5);
+      ASSERT_TRUE(k);
+      EXPECT_LT(std::hypot(k->x - (x + 0.5), k->y - (y + 0.5)), k->scale)
+          << preset << " " << x << "," << y;
+    }
   }
 }
 
@@ -237,6 +243,63 @@ TEST(Extractor, PaperVariantGives256d) {
   FeatureDescriptors desc;
   ex->Extract(BlobImage(128, 96, {{60, 50, 3}}), cv::Mat(), &kps, &desc);
   EXPECT_EQ(desc.cols(), 256);
+}
+
+// bf16 convolutions (the default where the CPU has AVX512-BF16) find the same keypoints
+// as fp32 and nearly the same descriptors.
+TEST(Extractor, Bf16MatchesFp32) {
+  auto o = TestOptions();
+  o.precision = "fp32";
+  auto fp32 = FeatureExtractor::Create(o);
+  o.precision = "bf16";
+  auto bf16 = FeatureExtractor::Create(o);
+  const cv::Mat img = BlobImage(160, 128, {{50, 40, 2.0}, {110, 70, 4.0}, {80, 100, 3.0}});
+  FeatureKeypoints k1, k2;
+  FeatureDescriptors d1, d2;
+  fp32->Extract(img, cv::Mat(), &k1, &d1);
+  bf16->Extract(img, cv::Mat(), &k2, &d2);
+  ASSERT_FALSE(k1.empty());
+  ASSERT_FALSE(k2.empty());
+  // The strongest keypoints are the blobs; each is found at nearly the same place.
+  for (size_t i = 0; i < std::min<size_t>(3, k1.size()); ++i) {
+    const auto* k = Nearest(k2, k1[i].x, k1[i].y);
+    ASSERT_TRUE(k);
+    EXPECT_LT(std::hypot(k->x - k1[i].x, k->y - k1[i].y), 0.5) << i;
+    const Eigen::Index j = k - k2.data();
+    EXPECT_GT(d1.row(static_cast<Eigen::Index>(i)).dot(d2.row(j)), 0.98) << i;
+  }
+}
+
+TEST(ExtractionOptions, PresetsSetTheSchemeOnly) {
+  HDDNetExtractionOptions o;
+  o.max_num_features = 500;
+  o.ApplyPreset("release");
+  EXPECT_EQ(o.num_levels_up, 1);
+  EXPECT_TRUE(o.describe_each_level);
+  EXPECT_EQ(o.precision, "fp32");
+  EXPECT_EQ(o.max_num_features, 500);  // not a scheme option: kept
+  o.ApplyPreset("fast");
+  EXPECT_EQ(o.num_levels_up, 0);
+  EXPECT_FALSE(o.describe_each_level);
+  o.ApplyPreset("default");
+  const HDDNetExtractionOptions d;
+  EXPECT_EQ(o.num_levels_up, d.num_levels_up);
+  EXPECT_EQ(o.describe_each_level, d.describe_each_level);
+  EXPECT_EQ(o.precision, d.precision);
+  EXPECT_EQ(o.max_num_features, 500);
+  try {
+    o.ApplyPreset("quick");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("quick"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("release"), std::string::npos);  // lists the known
+  }
+  EXPECT_EQ(HDDNetExtractionOptions::PresetNames().size(), 3u);
+  // "auto" resolves to a concrete precision, and the resume text records that one.
+  const std::string r = d.ResolvedPrecision();
+  EXPECT_TRUE(r == "fp32" || r == "bf16") << r;
+  o.precision = "half";
+  EXPECT_THROW(o.Check(), Error);
 }
 
 TEST(ExtractionOptions, CheckNamesTheOption) {

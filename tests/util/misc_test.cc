@@ -24,6 +24,16 @@ TEST(Misc, ParseDoubleListRejectsGarbage) {
   }
 }
 
+TEST(Misc, FindOptionValueReadsBothFormsLastWins) {
+  const char* args[] = {"cmd", "--a", "1", "--preset=fast", "--b", "--preset", "release", "--c"};
+  char** argv = const_cast<char**>(args);
+  EXPECT_EQ(FindOptionValue(8, argv, "preset", "default"), "release");
+  EXPECT_EQ(FindOptionValue(4, argv, "preset", "default"), "fast");
+  EXPECT_EQ(FindOptionValue(8, argv, "pre", "default"), "default");  // no prefix match
+  EXPECT_EQ(FindOptionValue(8, argv, "c", "x"), "x");                // no value after it
+  EXPECT_EQ(FindOptionValue(8, argv, "a", "x"), "1");
+}
+
 TEST(Misc, WriteFileAtomicReplacesContent) {
   const std::string dir = HDDNET_TEST_TMP_DIR "/misc";
   std::filesystem::create_directories(dir);
