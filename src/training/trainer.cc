@@ -24,6 +24,7 @@
 #include "training/losses.h"
 #include "training/op_profile.h"
 #include "util/error.h"
+#include "util/hash.h"
 #include "util/misc.h"
 #include "util/timer.h"
 
@@ -715,6 +716,7 @@ struct Trainer::Impl {
     }
     root.write("best", c10::IValue(best));
     root.write("best_step", c10::IValue(best_step));
+    root.write("pairs_key", c10::IValue(PairsKey()));
     root.write("elapsed", c10::IValue(elapsed));
     root.write("config", c10::IValue(o.ToText()));
     root.write("model_config", c10::IValue(model->config().ToText()));
@@ -801,10 +803,26 @@ struct Trainer::Impl {
     best = v.toDouble();
     root.read("best_step", v);
     best_step = v.toInt();
-    // best.hddnet may hold a better model than the checkpoint knows of (a validation
-    // after the last checkpoint, or a copy from another run of the same line).
     const std::string best_path = (fs::path(o.output_dir) / "best.hddnet").string();
-    if (fs::exists(best_path)) {
+    // Other pair options (e.g. a fork with another augmentation) mean other validation
+    // pairs: the best so far was measured on those and says nothing about these. The
+    // selection restarts; an existing best.hddnet is kept under another name, not
+    // overwritten by the first validation.
+    if (root.try_read("pairs_key", v) && v.toStringRef() != PairsKey()) {
+      std::cout << "Note: the pair options changed since the checkpoint (other validation pairs): "
+                   "the best model is selected anew from here";
+      best = -1;
+      best_step = -1;
+      if (fs::exists(best_path)) {
+        const std::string kept =
+            (fs::path(o.output_dir) / ("best-before-step-" + std::to_string(step) + ".hddnet")).string();
+        fs::rename(best_path, kept);
+        std::cout << "; the previous best.hddnet is now '" << kept << "'";
+      }
+      std::cout << "\n";
+    } else if (fs::exists(best_path)) {
+      // best.hddnet may hold a better model than the checkpoint knows of (a validation
+      // after the last checkpoint, or a copy from another run of the same line).
       const auto md = nets::ReadModelFileInfo(best_path).metadata;
       const auto it = md.find("validation_" + o.SelectedMetric());
       const auto at = md.find("validation_step");
@@ -824,6 +842,9 @@ struct Trainer::Impl {
     }
     std::cout << "Resumed from '" << path << "' at step " << step << std::endl;
   }
+
+  // Identifies the pair set (validation pairs included) by the options that make it.
+  std::string PairsKey() const { return HashString(o.data.ToText()); }
 
   void Plot() {
     if (!o.plot) return;

@@ -19,6 +19,7 @@
 #include "nets/hddnet.h"
 #include "nets/model_file.h"
 #include "util/error.h"
+#include "util/hash.h"
 #include "util/misc.h"
 
 #ifdef HDDNET_TRAINING_TEST_WITH_EXTRACTOR
@@ -337,6 +338,38 @@ TEST(Trainer, CheckpointKnowsTheFinalValidationsBest) {
   c10::IValue best;
   root.read("best", best);
   EXPECT_DOUBLE_EQ(best.toDouble(), a.best_metric);
+}
+
+// Resuming with other pair options (a fork with another augmentation) validates on other
+// pairs: the old best must neither block the new run's best.hddnet nor be overwritten.
+TEST(Trainer, ResumeWithOtherPairsSelectsTheBestAnewAndKeepsTheOldOne) {
+  const std::string images = ImageFolder("images_fork", 4);
+  TrainerOptions o = TinyOptions(images, TmpDir("fork"));
+  o.max_steps = 3;
+  o.validate_every = 0;
+  o.validate_at_start = false;
+  o.checkpoint_every = 0;
+  const TrainingSummary a = Trainer(o).Run(false);
+  ASSERT_EQ(a.best_step, 3);
+  const std::string best = o.output_dir + "/best.hddnet";
+  ASSERT_TRUE(fs::exists(best));
+  // Same pairs: the best carries over (a resumed run may end below it).
+  TrainerOptions same = o;
+  same.max_steps = 4;
+  const TrainingSummary b = Trainer(same).Run(true);
+  EXPECT_GE(b.best_metric, a.best_metric);
+  EXPECT_FALSE(fs::exists(o.output_dir + "/best-before-step-3.hddnet"));
+  // Other pairs (blur added): the best restarts from the new validation.
+  TrainerOptions fork = same;
+  fork.max_steps = 5;
+  fork.data.blur_prob = 0.5;
+  const std::string before = HashFile(best);
+  const TrainingSummary c = Trainer(fork).Run(true);
+  EXPECT_EQ(c.best_step, 5);  // whatever its value, the only validation on these pairs
+  const std::string kept = o.output_dir + "/best-before-step-4.hddnet";
+  ASSERT_TRUE(fs::exists(kept));
+  EXPECT_EQ(HashFile(kept), before);
+  EXPECT_NE(HashFile(best), before);
 }
 
 TEST(Trainer, ProfileStepsWriteWhereTheStepTimeGoes) {
