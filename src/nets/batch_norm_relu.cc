@@ -409,4 +409,38 @@ Tensor BatchNormRelu(const Tensor& x_in, torch::nn::BatchNorm2dImpl& bn, bool re
   return BatchNormReluFunction::apply(x, weight, bias, mean, invstd, relu);
 }
 
+Tensor BatchNormReluInPlace(Tensor x, torch::nn::BatchNorm2dImpl& bn, bool relu) {
+  TORCH_CHECK(!bn.is_training() && !torch::GradMode::is_enabled(),
+              "BatchNormReluInPlace is for inference: evaluation mode, no autograd");
+  auto scale = torch::rsqrt(bn.running_var + bn.options.eps());
+  auto shift = -bn.running_mean * scale;
+  if (bn.options.affine()) {
+    scale = scale * bn.weight;
+    shift = shift * bn.weight + bn.bias;
+  }
+  if (x.scalar_type() == torch::kFloat32 && x.is_contiguous() && x.device().is_cpu()) {
+    // One pass per channel plane (the detector's and hand-crafted block's NCHW maps).
+    const auto a = scale.to(torch::kFloat32).contiguous(), b = shift.to(torch::kFloat32).contiguous();
+    const float* pa = a.data_ptr<float>();
+    const float* pb = b.data_ptr<float>();
+    float* p = x.data_ptr<float>();
+    const int64_t c = x.size(1), plane = x.numel() / std::max<int64_t>(1, x.size(0) * c);
+    at::parallel_for(0, x.size(0) * c, 1, [&](int64_t begin, int64_t end) {
+      for (int64_t i = begin; i < end; ++i) {
+        const float m = pa[i % c], o = pb[i % c];
+        float* q = p + i * plane;
+        if (relu) {
+          for (int64_t j = 0; j < plane; ++j) q[j] = std::max(q[j] * m + o, 0.f);
+        } else {
+          for (int64_t j = 0; j < plane; ++j) q[j] = q[j] * m + o;
+        }
+      }
+    });
+    return x;
+  }
+  const auto shape = std::vector<int64_t>{1, -1, 1, 1};
+  x.mul_(scale.view(shape).to(x.scalar_type())).add_(shift.view(shape).to(x.scalar_type()));
+  return relu ? x.relu_() : x;
+}
+
 }  // namespace hddnet::nets

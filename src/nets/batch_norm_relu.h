@@ -15,4 +15,9 @@ namespace hddnet::nets {
 
 torch::Tensor BatchNormRelu(const torch::Tensor& x, torch::nn::BatchNorm2dImpl& bn, bool relu);
 
+// Inference (evaluation mode, no autograd): the same map applied to x in place, with the
+// running statistics; returns x. For activations the caller owns (a fresh cat or block
+// output): no second copy of a full-resolution activation.
+torch::Tensor BatchNormReluInPlace(torch::Tensor x, torch::nn::BatchNorm2dImpl& bn, bool relu);
+
 }  // namespace hddnet::nets

@@ -90,5 +90,38 @@ TEST(BatchNormRelu, EvalModeUsesTheRunningStatistics) {
   EXPECT_EQ(bn->num_batches_tracked.item<int64_t>(), 0);
 }
 
+// The inference version: same values as BatchNorm2d + ReLU in evaluation mode, written
+// into its argument (float and bf16, NCHW and channels-last, affine or not).
+TEST(BatchNormRelu, InPlaceInferenceEqualsEvalModeModule) {
+  for (bool affine : {true, false}) {
+    for (bool relu : {true, false}) {
+      for (bool bf16 : {false, true}) {
+        for (bool cl : {false, true}) {
+          auto bn = MakeBn(4, affine);
+          {  // non-trivial running statistics
+            torch::NoGradGuard g;
+            bn->running_mean.copy_(torch::randn({4}));
+            bn->running_var.copy_(torch::rand({4}) + 0.5);
+          }
+          bn->eval();
+          torch::NoGradGuard g;
+          auto x = torch::randn({2, 4, 5, 6});
+          if (cl) x = x.contiguous(torch::MemoryFormat::ChannelsLast);
+          if (bf16) x = x.to(torch::kBFloat16);
+          auto expected = bn->forward(x.to(torch::kFloat32));
+          if (relu) expected = torch::relu(expected);
+          auto work = x.clone();
+          auto y = BatchNormReluInPlace(work, *bn, relu);
+          EXPECT_EQ(y.data_ptr(), work.data_ptr());  // really in place
+          EXPECT_LT(RelErr(y.to(torch::kFloat32), expected), bf16 ? 2e-2 : 1e-6)
+              << affine << relu << bf16 << cl;
+        }
+      }
+    }
+  }
+  auto bn = MakeBn(4, true);  // training mode: refused, it would skip the batch statistics
+  EXPECT_THROW(BatchNormReluInPlace(torch::randn({1, 4, 3, 3}), *bn, true), c10::Error);
+}
+
 }  // namespace
 }  // namespace hddnet::nets
