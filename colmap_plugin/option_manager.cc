@@ -56,33 +56,34 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
   extraction_preset_ = FindOptionValue(argc, argv, "HDDNetExtraction.preset", "default");
   e->ApplyPreset(extraction_preset_);
   Add("HDDNetExtraction.preset", &extraction_preset_,
-           "default | release (the authors' pyramid, 1 level up, fp32) | fast (one "
-           "descriptor pass): sets the pyramid, describe_each_level and precision options");
+      "default | release (the authors' pyramid, 1 level up, fp32) | fast (the default "
+      "at max_image_size 1024): sets max_image_size, the pyramid, describe_each_level and "
+      "precision");
   Add("HDDNetExtraction.max_num_features", &e->max_num_features, "keypoints per image");
   Add("HDDNetExtraction.max_image_size", &e->max_image_size,
-           "longer side for the networks; larger images are downscaled");
+      "longer side for the networks; larger images are downscaled");
   Add("HDDNetExtraction.model_path", &e->model_path,
-           "model file (default: models/hddnet_default.hddnet of the build or install tree)");
+      "model file (default: models/hddnet_default.hddnet of the build or install tree)");
   Add("HDDNetExtraction.num_threads", &e->num_threads, "threads (-1: all cores)");
   AddBool("HDDNetExtraction.use_gpu", &e->use_gpu, "CUDA (LibTorch built with CUDA only)");
   Add("HDDNetExtraction.pyramid_factor", &e->pyramid_factor, "scale factor between levels");
   Add("HDDNetExtraction.num_levels_down", &e->num_levels_down, "pyramid levels below the image");
   Add("HDDNetExtraction.num_levels_up", &e->num_levels_up, "pyramid levels above the image");
   AddBool("HDDNetExtraction.single_scale", &e->single_scale,
-               "the image alone, no pyramid (Key.Net-TI style)");
+          "the image alone, no pyramid (Key.Net-TI style)");
   AddBool("HDDNetExtraction.describe_each_level", &e->describe_each_level,
-               "describe keypoints on their own level (1, the release) or all on the input "
-               "image's map (0: one descriptor pass, ~4x cheaper)");
+          "describe keypoints on their own level (1, the release) or all on the input "
+          "image's map (0: one descriptor pass, ~4x cheaper)");
   AddBool("HDDNetExtraction.subpixel_refinement", &e->subpixel_refinement,
-               "sub-pixel keypoints from a quadratic fit of the score map (0: integer "
-               "pixels of each level, the release)");
+          "sub-pixel keypoints from a quadratic fit of the score map (0: integer "
+          "pixels of each level, the release)");
   Add("HDDNetExtraction.precision", &e->precision,
-           "auto (bf16 where the CPU has AVX512-BF16 or AMX, else fp32), fp32, or bf16: "
-           "the networks' convolutions in bfloat16");
+      "auto (bf16 where the CPU has AVX512-BF16 or AMX, else fp32), fp32, or bf16: "
+      "the networks' convolutions in bfloat16");
   Add("HDDNetExtraction.nms_size", &e->nms_size, "non-maximum suppression window (odd, px)");
   Add("HDDNetExtraction.border_size", &e->border_size, "border without keypoints (px)");
   AddBool("HDDNetExtraction.allow_untrained_model", &e->allow_untrained_model,
-               "accept a model with random weights (smoke tests only)");
+          "accept a model with random weights (smoke tests only)");
 }
 
 }  // namespace hddnet

@@ -94,6 +94,8 @@ int RunHomography(int argc, char** argv) {
        "HDD-Net model file (empty = the default model)")
       ("allow_untrained_model", po::value(&hx.allow_untrained_model)->default_value(false),
        "accept a model with random weights (its results are labelled hddnet-UNTRAINED)")
+      ("max_image_size", po::value(&hx.max_image_size)->default_value(hx.max_image_size),
+       "HDD-Net: longer image side for the networks (larger images are downscaled)")
       ("single_scale", po::value(&hx.single_scale)->default_value(hx.single_scale),
        "HDD-Net on the input scale only")
       ("num_levels_up", po::value(&hx.num_levels_up)->default_value(hx.num_levels_up),

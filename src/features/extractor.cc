@@ -53,6 +53,7 @@ std::vector<std::string> HDDNetExtractionOptions::PresetNames() {
 
 void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
   const HDDNetExtractionOptions d;
+  max_image_size = d.max_image_size;
   pyramid_factor = d.pyramid_factor;
   num_levels_down = d.num_levels_down;
   num_levels_up = d.num_levels_up;
@@ -64,8 +65,9 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
     num_levels_up = 1;
     precision = "fp32";
   } else if (name == "fast") {
-    describe_each_level = false;
-    precision = "bf16";
+    // 0.41x the pixels of a 1600 px image. One descriptor pass on the full image instead
+    // cost viewpoint and blur accuracy for about the same time (README, presets).
+    max_image_size = 1024;
   } else {
     std::string known;
     for (const auto& n : PresetNames()) known += (known.empty() ? "" : ", ") + n;

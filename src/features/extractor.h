@@ -55,10 +55,11 @@ struct HDDNetExtractionOptions {
   // Refuse models with random weights unless this is set (tests, smoke runs).
   bool allow_untrained_model = false;
 
-  // Named schemes, applied over the pyramid, description and precision options:
+  // Named schemes, applied over the network resolution, pyramid, description and
+  // precision options:
   //   "default": the defaults above;
   //   "release": the authors' extraction (1 level up, descriptor on each level, fp32);
-  //   "fast":    no level up, one descriptor pass on the input image.
+  //   "fast":    the default on images downscaled to 1024 px (max_image_size 1024).
   // Other options keep their values. Throws Error naming the known presets.
   void ApplyPreset(const std::string& name);
   static std::vector<std::string> PresetNames();

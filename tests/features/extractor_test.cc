@@ -278,14 +278,17 @@ TEST(ExtractionOptions, PresetsSetTheSchemeOnly) {
   EXPECT_TRUE(o.describe_each_level);
   EXPECT_EQ(o.precision, "fp32");
   EXPECT_EQ(o.max_num_features, 500);  // not a scheme option: kept
+  o.max_image_size = 3000;  // a preset option: reset by the next preset
   o.ApplyPreset("fast");
   EXPECT_EQ(o.num_levels_up, 0);
-  EXPECT_FALSE(o.describe_each_level);
+  EXPECT_TRUE(o.describe_each_level);
+  EXPECT_EQ(o.max_image_size, 1024);
   o.ApplyPreset("default");
   const HDDNetExtractionOptions d;
   EXPECT_EQ(o.num_levels_up, d.num_levels_up);
   EXPECT_EQ(o.describe_each_level, d.describe_each_level);
   EXPECT_EQ(o.precision, d.precision);
+  EXPECT_EQ(o.max_image_size, d.max_image_size);
   EXPECT_EQ(o.max_num_features, 500);
   try {
     o.ApplyPreset("quick");
