@@ -324,13 +324,18 @@ TEST(Trainer, InterruptStopsAfterTheStepWithACheckpointAndResumes) {
 
 // The final validation comes after the last checkpoint: the checkpoint must still learn
 // its best, or a resumed run would overwrite best.hddnet with a worse model.
-TEST(Trainer, CheckpointKnowsTheFinalValidationsBest) {
-  const std::string images = ImageFolder("images_final_best", 4);
-  TrainerOptions o = TinyOptions(images, TmpDir("final_best"));
+// Three steps validated only at the end (whose checkpoint is the last step's).
+TrainerOptions ThreeStepsValidatedAtTheEnd(const std::string& name) {
+  TrainerOptions o = TinyOptions(ImageFolder("images_" + name, 4), TmpDir(name));
   o.max_steps = 3;
   o.validate_every = 0;
   o.validate_at_start = false;
   o.checkpoint_every = 0;
+  return o;
+}
+
+TEST(Trainer, CheckpointKnowsTheFinalValidationsBest) {
+  const TrainerOptions o = ThreeStepsValidatedAtTheEnd("final_best");
   const TrainingSummary a = Trainer(o).Run(false);
   ASSERT_EQ(a.best_step, 3);
   torch::serialize::InputArchive root;
@@ -343,12 +348,7 @@ TEST(Trainer, CheckpointKnowsTheFinalValidationsBest) {
 // Resuming with other pair options (a fork with another augmentation) validates on other
 // pairs: the old best must neither block the new run's best.hddnet nor be overwritten.
 TEST(Trainer, ResumeWithOtherPairsSelectsTheBestAnewAndKeepsTheOldOne) {
-  const std::string images = ImageFolder("images_fork", 4);
-  TrainerOptions o = TinyOptions(images, TmpDir("fork"));
-  o.max_steps = 3;
-  o.validate_every = 0;
-  o.validate_at_start = false;
-  o.checkpoint_every = 0;
+  const TrainerOptions o = ThreeStepsValidatedAtTheEnd("fork");
   const TrainingSummary a = Trainer(o).Run(false);
   ASSERT_EQ(a.best_step, 3);
   const std::string best = o.output_dir + "/best.hddnet";
