@@ -5,8 +5,6 @@
 //
 // Usage: hddnet_extraction_profile --image FILE [--width 1600 --height 1200] [--repeat 3]
 //        [--profile 1] [--HDDNetExtraction.<option> value ...] (feature_extractor's)
-#include <sys/resource.h>
-
 #include <algorithm>
 #include <iostream>
 #include <opencv2/imgcodecs.hpp>
@@ -19,16 +17,6 @@
 #include "util/allocator.h"
 #include "util/error.h"
 #include "util/timer.h"
-
-namespace {
-
-double PeakRssMb() {
-  rusage u{};
-  getrusage(RUSAGE_SELF, &u);
-  return u.ru_maxrss / 1024.0;
-}
-
-}  // namespace
 
 int main(int argc, char** argv) {
   using namespace hddnet;
@@ -76,7 +64,7 @@ int main(int argc, char** argv) {
     std::sort(times.begin(), times.end());
     if (!times.empty())
       std::cout << "best " << times.front() << " s, median " << times[times.size() / 2]
-                << " s; peak RSS " << PeakRssMb() << " MB\n";
+                << " s; peak RSS " << PeakRssBytes() / (1 << 20) << " MiB\n";
     if (profile) {
       auto p = training::ProfileOps([&] { extractor->Extract(gray, cv::Mat(), &k, &d); });
       std::cout << "\n" << p.ToMarkdown(30);

@@ -443,4 +443,9 @@ Tensor BatchNormReluInPlace(Tensor x, torch::nn::BatchNorm2dImpl& bn, bool relu)
   return relu ? x.relu_() : x;
 }
 
+Tensor BatchNormReluOwned(Tensor x, torch::nn::BatchNorm2dImpl& bn, bool relu) {
+  if (!torch::GradMode::is_enabled() && !bn.is_training()) return BatchNormReluInPlace(x, bn, relu);
+  return BatchNormRelu(x, bn, relu);
+}
+
 }  // namespace hddnet::nets

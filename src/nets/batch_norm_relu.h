@@ -20,4 +20,8 @@ torch::Tensor BatchNormRelu(const torch::Tensor& x, torch::nn::BatchNorm2dImpl& 
 // output): no second copy of a full-resolution activation.
 torch::Tensor BatchNormReluInPlace(torch::Tensor x, torch::nn::BatchNorm2dImpl& bn, bool relu);
 
+// For an activation the caller owns: BatchNormReluInPlace at inference, BatchNormRelu
+// (training mode or autograd) otherwise.
+torch::Tensor BatchNormReluOwned(torch::Tensor x, torch::nn::BatchNorm2dImpl& bn, bool relu);
+
 }  // namespace hddnet::nets

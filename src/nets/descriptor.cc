@@ -236,10 +236,7 @@ torch::Tensor HybridDescriptorImpl::TrunkOn(const torch::Tensor& x) {
   torch::Tensor input;
   {
     RECORD_USER_SCOPE("hddnet::descriptor.handcrafted");
-    auto hc = HandcraftedFeatures(x);
-    hc = !torch::GradMode::is_enabled() && !hc_bn_->is_training()
-             ? BatchNormReluInPlace(hc, *hc_bn_, /*relu=*/true)
-             : BatchNormRelu(hc, *hc_bn_, /*relu=*/true);
+    auto hc = BatchNormReluOwned(HandcraftedFeatures(x), *hc_bn_, /*relu=*/true);
     // Channels-last convolutions are 1.1-2x faster on this CPU (oneDNN's blocked layout).
     input = torch::cat({x, hc}, 1).contiguous(torch::MemoryFormat::ChannelsLast);
   }

@@ -107,10 +107,7 @@ torch::Tensor KeyNetImpl::forward(const torch::Tensor& image) {
     for (const auto& block : *blocks_) f = block->as<ConvBlockImpl>()->forward(f);
     levels.push_back(ResizeBilinear(f, h, w));
   }
-  auto y = torch::cat(levels, 1);
-  const bool inference = !torch::GradMode::is_enabled() && !final_bn_->is_training();
-  y = inference ? BatchNormReluInPlace(y, *final_bn_, /*relu=*/false)
-                : BatchNormRelu(y, *final_bn_, /*relu=*/false);
+  auto y = BatchNormReluOwned(torch::cat(levels, 1), *final_bn_, /*relu=*/false);
   if (!torch::GradMode::is_enabled() && y.device().is_cpu() && y.scalar_type() == torch::kFloat32)
     return torch::relu(Conv2dSingleOutputCpu(y, last_conv_->weight, last_conv_->bias));
   return torch::relu(last_conv_->forward(y));

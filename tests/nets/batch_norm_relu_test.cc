@@ -121,6 +121,18 @@ TEST(BatchNormRelu, InPlaceInferenceEqualsEvalModeModule) {
   }
   auto bn = MakeBn(4, true);  // training mode: refused, it would skip the batch statistics
   EXPECT_THROW(BatchNormReluInPlace(torch::randn({1, 4, 3, 3}), *bn, true), c10::Error);
+  // BatchNormReluOwned picks: the autograd op in training mode (a new tensor), in place
+  // in evaluation mode without autograd.
+  auto x = torch::randn({2, 4, 5, 6});
+  auto y = BatchNormReluOwned(x, *bn, true);
+  EXPECT_NE(y.data_ptr(), x.data_ptr());
+  EXPECT_EQ(bn->num_batches_tracked.item<int64_t>(), 1);
+  bn->eval();
+  torch::NoGradGuard g;
+  auto expected = torch::relu(bn->forward(x));
+  auto z = BatchNormReluOwned(x, *bn, true);
+  EXPECT_EQ(z.data_ptr(), x.data_ptr());
+  EXPECT_LT(RelErr(z, expected), 1e-6);
 }
 
 }  // namespace
