@@ -105,6 +105,34 @@ PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& grou
   return e;
 }
 
+StrechaCamera ReadStrechaCameraFile(const std::string& path) {
+  std::istringstream in(ReadFileToString(path));
+  std::vector<double> v;
+  double x;
+  while (in >> x) v.push_back(x);
+  // K (9), distortion (3), R (9), C (3), W H (2).
+  HDDNET_CHECK(v.size() >= 24, "camera file ", path, ": expected K, distortion, "
+               "R and C (24 numbers), got ", v.size());
+  StrechaCamera camera;
+  Eigen::Matrix3d Rcw;  // camera-to-world
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) {
+      camera.K(r, c) = v[3 * r + c];
+      Rcw(r, c) = v[12 + 3 * r + c];
+    }
+  }
+  const Eigen::Vector3d C(v[21], v[22], v[23]);
+  HDDNET_CHECK(std::abs(Rcw.determinant() - 1) < 1e-3, "camera file ", path,
+               ": R is not a rotation (det ", Rcw.determinant(), ")");
+  camera.pose.R = Rcw.transpose();
+  camera.pose.t = -camera.pose.R * C;
+  if (v.size() >= 26) {
+    camera.width = static_cast<int>(v[24]);
+    camera.height = static_cast<int>(v[25]);
+  }
+  return camera;
+}
+
 NamedPoses ReadStrechaCameras(const std::string& dir) {
   namespace fs = std::filesystem;
   HDDNET_CHECK(fs::is_directory(dir), "ground-truth camera folder ", dir, " does not exist");
@@ -114,23 +142,8 @@ NamedPoses ReadStrechaCameras(const std::string& dir) {
     const std::string suffix = ".camera";
     if (file.size() <= suffix.size() || file.compare(file.size() - suffix.size(), suffix.size(), suffix))
       continue;
-    std::istringstream in(ReadFileToString(entry.path().string()));
-    std::vector<double> v;
-    double x;
-    while (in >> x) v.push_back(x);
-    // K (9), distortion (3), R (9), C (3), W H (2).
-    HDDNET_CHECK(v.size() >= 24, "camera file ", entry.path().string(), ": expected K, distortion, "
-                 "R and C (24 numbers), got ", v.size());
-    Eigen::Matrix3d Rcw;  // camera-to-world
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) Rcw(r, c) = v[12 + 3 * r + c];
-    const Eigen::Vector3d C(v[21], v[22], v[23]);
-    HDDNET_CHECK(std::abs(Rcw.determinant() - 1) < 1e-3, "camera file ", entry.path().string(),
-                 ": R is not a rotation (det ", Rcw.determinant(), ")");
-    CameraPose p;
-    p.R = Rcw.transpose();
-    p.t = -p.R * C;
-    poses[file.substr(0, file.size() - suffix.size())] = p;
+    poses[file.substr(0, file.size() - suffix.size())] =
+        ReadStrechaCameraFile(entry.path().string()).pose;
   }
   HDDNET_CHECK(!poses.empty(), "no *.camera files in ", dir);
   return poses;

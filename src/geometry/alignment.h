@@ -52,6 +52,14 @@ PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& grou
 // Strecha et al.'s `<image name>.camera` files in `dir` (K, distortion, camera-to-world R,
 // centre C, size): the pose is R_wc = R^T, t = -R^T C.
 NamedPoses ReadStrechaCameras(const std::string& dir);
+// One Strecha camera file with its intrinsics: K (pixel convention as the file gives it),
+// the image size and the pose. Throws Error naming the file on bad input.
+struct StrechaCamera {
+  Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
+  int width = 0, height = 0;
+  CameraPose pose;
+};
+StrechaCamera ReadStrechaCameraFile(const std::string& path);
 // A COLMAP text model's images.txt (IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME, then a
 // line of points per image). Throws Error naming the file and line on bad input.
 NamedPoses ReadColmapImagesText(const std::string& images_txt);

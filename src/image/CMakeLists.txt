@@ -7,6 +7,6 @@ target_include_directories(hddnet_image PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_compile_options(hddnet_image PRIVATE ${HDDNET_WARNINGS})
 # OpenCV_LIBS holds every component found at the top level; this module needs only these.
 target_link_libraries(hddnet_image
-  PUBLIC hddnet_util opencv_core opencv_imgproc opencv_imgcodecs
+  PUBLIC hddnet_util Eigen3::Eigen opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE PkgConfig::EXIF)
 target_include_directories(hddnet_image SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <functional>
 
 #include "util/error.h"
@@ -97,6 +98,117 @@ TEST(CameraModels, ParseCameraParams) {
   EXPECT_THROW(ParseCameraParams(kSimpleRadial, "500,320,240,x"), Error);
   EXPECT_THROW(ParseCameraParams(kSimplePinhole, "500,nan,240"), Error);
   EXPECT_THROW(ParseCameraParams(kSimplePinhole, "500,320,240,0"), Error);
+}
+
+// ---------------------------------------------------------------------------------------
+// Projection (COLMAP 3.8's WorldToImage / ImageToWorld)
+
+struct ProjectionCase {
+  int model_id;
+  std::vector<double> params;  // distortion nonzero where the model has any
+};
+const std::vector<ProjectionCase> kProjectionCases = {
+    {kSimplePinhole, {500, 320, 240}},
+    {kPinhole, {500, 510, 320, 240}},
+    {kSimpleRadial, {500, 320, 240, -0.03}},
+    {kRadial, {500, 320, 240, -0.05, 0.01}},
+    {kOpenCV, {500, 510, 320, 240, -0.05, 0.01, 0.001, -0.0005}},
+    {kOpenCVFisheye, {500, 510, 320, 240, 0.02, -0.01, 0.002, -0.0005}},
+    {kFullOpenCV, {500, 510, 320, 240, -0.05, 0.01, 0.001, -0.0005, 0.002, 0.01, -0.003, 0.001}},
+    {kSimpleRadialFisheye, {500, 320, 240, 0.03}},
+    {kRadialFisheye, {500, 320, 240, 0.03, -0.01}},
+};
+
+TEST(CameraModels, ProjectionSupport) {
+  for (const ProjectionCase& c : kProjectionCases) {
+    EXPECT_TRUE(CameraModelSupportsProjection(c.model_id)) << CameraModelIdToName(c.model_id);
+    EXPECT_NO_THROW(CheckCameraModelProjection(c.model_id, c.params));
+  }
+  EXPECT_FALSE(CameraModelSupportsProjection(kFOV));
+  EXPECT_FALSE(CameraModelSupportsProjection(kThinPrismFisheye));
+  EXPECT_FALSE(CameraModelSupportsProjection(-1));
+  EXPECT_FALSE(CameraModelSupportsProjection(kNumCameraModels));
+  double x, y;
+  const std::string fov =
+      ErrorText([&] { CameraModelWorldToImage(kFOV, {1, 1, 1, 1, 0.1}, 0.1, 0.1, &x, &y); });
+  EXPECT_NE(fov.find("FOV"), std::string::npos) << fov;
+  const std::string count =
+      ErrorText([&] { CameraModelImageToWorld(kPinhole, {500, 320, 240}, 1, 1, &x, &y); });
+  EXPECT_NE(count.find("PINHOLE expects 4"), std::string::npos) << count;
+  EXPECT_THROW(CameraModelWorldToImage(kOpenCV, {500, 500, 320, 240}, 0.1, 0.1, &x, &y), Error);
+  EXPECT_THROW(CameraModelImageToWorld(42, {500, 320, 240}, 1, 1, &x, &y), Error);
+  // The unchecked template gives NaN, not garbage, for a model without projection.
+  const double fov_params[5] = {1, 1, 1, 1, 0.1};
+  CameraModelWorldToImage(kFOV, fov_params, 0.1, 0.1, &x, &y);
+  EXPECT_TRUE(std::isnan(x) && std::isnan(y));
+}
+
+TEST(CameraModels, WorldToImageKnownValues) {
+  double x, y;
+  // PINHOLE: x = fx u + cx, y = fy v + cy (cx, cy already in the pixel-centre convention).
+  CameraModelWorldToImage(kPinhole, {500, 510, 320.5, 240.5}, 0.1, -0.2, &x, &y);
+  EXPECT_DOUBLE_EQ(x, 500 * 0.1 + 320.5);
+  EXPECT_DOUBLE_EQ(y, 510 * -0.2 + 240.5);
+  CameraModelWorldToImage(kSimplePinhole, {500, 320, 240}, 0, 0, &x, &y);
+  EXPECT_DOUBLE_EQ(x, 320);
+  EXPECT_DOUBLE_EQ(y, 240);
+  // SIMPLE_RADIAL: (u, v) (1 + k r^2).
+  CameraModelWorldToImage(kSimpleRadial, {500, 320, 240, -0.03}, 0.1, 0.2, &x, &y);
+  EXPECT_NEAR(x, 500 * 0.1 * (1 - 0.03 * 0.05) + 320, 1e-12);
+  EXPECT_NEAR(y, 500 * 0.2 * (1 - 0.03 * 0.05) + 240, 1e-12);
+  // RADIAL: 1 + k1 r^2 + k2 r^4.
+  CameraModelWorldToImage(kRadial, {500, 320, 240, -0.05, 0.01}, 0.3, 0.4, &x, &y);
+  EXPECT_NEAR(x, 500 * 0.3 * (1 - 0.05 * 0.25 + 0.01 * 0.0625) + 320, 1e-12);
+  EXPECT_NEAR(y, 500 * 0.4 * (1 - 0.05 * 0.25 + 0.01 * 0.0625) + 240, 1e-12);
+  // OPENCV: radial plus tangential 2 p1 u v + p2 (r^2 + 2 u^2), 2 p2 u v + p1 (r^2 + 2 v^2).
+  const double u = 0.3, v = -0.1, r2 = u * u + v * v;
+  const double k1 = -0.05, k2 = 0.01, p1 = 0.001, p2 = -0.0005;
+  CameraModelWorldToImage(kOpenCV, {500, 510, 320, 240, k1, k2, p1, p2}, u, v, &x, &y);
+  const double radial = 1 + k1 * r2 + k2 * r2 * r2;
+  EXPECT_NEAR(x, 500 * (u * radial + 2 * p1 * u * v + p2 * (r2 + 2 * u * u)) + 320, 1e-12);
+  EXPECT_NEAR(y, 510 * (v * radial + 2 * p2 * u * v + p1 * (r2 + 2 * v * v)) + 240, 1e-12);
+  // OPENCV_FISHEYE with zero distortion is the equidistant projection: r -> atan(r).
+  CameraModelWorldToImage(kOpenCVFisheye, {500, 500, 320, 240, 0, 0, 0, 0}, 0.6, 0.8, &x, &y);
+  EXPECT_NEAR(x, 500 * 0.6 * std::atan(1.0) + 320, 1e-12);
+  EXPECT_NEAR(y, 500 * 0.8 * std::atan(1.0) + 240, 1e-12);
+  // FULL_OPENCV with only k4 (denominator 1 + k4 r^2).
+  CameraModelWorldToImage(kFullOpenCV, {500, 500, 320, 240, 0, 0, 0, 0, 0, 0.1, 0, 0}, 0.3, 0.4,
+                          &x, &y);
+  EXPECT_NEAR(x, 500 * 0.3 / (1 + 0.1 * 0.25) + 320, 1e-12);
+}
+
+TEST(CameraModels, ImageToWorldInvertsWorldToImage) {
+  for (const ProjectionCase& c : kProjectionCases) {
+    const std::string name = CameraModelIdToName(c.model_id);
+    double max_err = 0;
+    for (double u = -0.6; u <= 0.6 + 1e-9; u += 0.05) {
+      for (double v = -0.45; v <= 0.45 + 1e-9; v += 0.05) {
+        double x, y, u2, v2;
+        CameraModelWorldToImage(c.model_id, c.params, u, v, &x, &y);
+        CameraModelImageToWorld(c.model_id, c.params, x, y, &u2, &v2);
+        max_err = std::max({max_err, std::abs(u2 - u), std::abs(v2 - v)});
+        // And pixels -> world -> pixels.
+        double x2, y2;
+        CameraModelWorldToImage(c.model_id, c.params, u2, v2, &x2, &y2);
+        EXPECT_NEAR(x2, x, 1e-7) << name;
+        EXPECT_NEAR(y2, y, 1e-7) << name;
+      }
+    }
+    EXPECT_LT(max_err, 1e-9) << name;
+  }
+  // Distortion changes the point: the inverse is not just the pinhole one.
+  double u, v;
+  CameraModelImageToWorld(kSimpleRadial, {500, 320, 240, -0.03}, 620, 440, &u, &v);
+  EXPECT_GT(std::abs(u - 0.6), 1e-4);
+}
+
+TEST(CameraModels, MeanFocalLength) {
+  EXPECT_DOUBLE_EQ(CameraModelMeanFocalLength(kPinhole, {500, 510, 320, 240}), 505);
+  EXPECT_DOUBLE_EQ(CameraModelMeanFocalLength(kSimpleRadial, {700, 320, 240, 0.1}), 700);
+  EXPECT_DOUBLE_EQ(CameraModelMeanFocalLength(kFOV, {600, 610, 320, 240, 0.1}), 605);
+  const std::string msg = ErrorText([] { CameraModelMeanFocalLength(kOpenCV, {500, 500}); });
+  EXPECT_NE(msg.find("OPENCV expects 8"), std::string::npos) << msg;
+  EXPECT_THROW(CameraModelMeanFocalLength(99, {1}), Error);
 }
 
 }  // namespace
