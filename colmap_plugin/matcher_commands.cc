@@ -109,11 +109,7 @@ int RunRetrievalMatcher(int argc, char** argv) {
   RetrievalOptions r;
   OptionManager opts("retrieval_matcher");
   AddMatchingOptions(&opts, &o);
-  opts.Add("RetrievalMatching.num_neighbors", &r.num_neighbors, "top-k similar images per image");
-  opts.Add("RetrievalMatching.num_words", &r.num_words, "VLAD codebook size");
-  opts.Add("RetrievalMatching.num_iterations", &r.num_iterations, "k-means iterations");
-  opts.Add("RetrievalMatching.max_training_descriptors", &r.max_training_descriptors,
-           "descriptors sampled for the codebook");
+  opts.AddRetrievalOptions(&r);
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
   return Finish([&] { return RunRetrievalMatching(o, r, std::cout, &g_stop); });

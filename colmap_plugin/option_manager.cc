@@ -31,6 +31,14 @@ void OptionManager::AddBool(const std::string& name, bool* value, const std::str
 
 void OptionManager::PrintHelp() const { std::cout << desc_ << std::endl; }
 
+void OptionManager::AddRetrievalOptions(RetrievalOptions* r) {
+  Add("RetrievalMatching.num_neighbors", &r->num_neighbors, "top-k similar images per image");
+  Add("RetrievalMatching.num_words", &r->num_words, "VLAD codebook size");
+  Add("RetrievalMatching.num_iterations", &r->num_iterations, "k-means iterations");
+  Add("RetrievalMatching.max_training_descriptors", &r->max_training_descriptors,
+      "descriptors sampled for the codebook");
+}
+
 bool OptionManager::Parse(int argc, char** argv, int* exit_code) {
   try {
     po::variables_map vm;

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "features/extractor.h"
+#include "pairing/pairing.h"
 
 namespace hddnet {
 
@@ -33,6 +34,9 @@ class OptionManager {
   // The --HDDNetExtraction.* options (as COLMAP's AddExtractionOptions), after applying
   // the --HDDNetExtraction.preset found in argv. Throws Error for an unknown preset.
   void AddExtractionOptions(int argc, char** argv, HDDNetExtractionOptions* options);
+
+  // The --RetrievalMatching.* options (VLAD retrieval), shared by the commands that use it.
+  void AddRetrievalOptions(RetrievalOptions* options);
 
   // Returns false when the command should exit: after -h (exit_code 0) or a parse error
   // (printed, exit_code 2).

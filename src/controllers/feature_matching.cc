@@ -193,28 +193,7 @@ FeatureMatchingSummary RunRetrievalMatching(const FeatureMatchingOptions& option
   options.Check();
   retrieval.Check();
   const std::vector<image_t> ids = IdsByName(options.database_path);
-  Eigen::MatrixXf global;
-  {
-    auto db = Database::Open(options.database_path);
-    std::vector<FeatureDescriptors> all;
-    all.reserve(ids.size());
-    for (image_t id : ids) {
-      const auto image = db->ReadImage(id);
-      HDDNET_CHECK(db->ReadFeatureRecord(id) && db->ExistsDescriptors(id), options.database_path,
-                   ": image '", image->name, "' has no HDD-Net features");
-      all.push_back(db->ReadDescriptorsFloat(id));
-    }
-    std::vector<const FeatureDescriptors*> ptrs;
-    for (const auto& d : all) ptrs.push_back(&d);
-    if (!ids.empty()) {
-      const VladCodebook codebook = TrainVladCodebook(ptrs, retrieval);
-      for (size_t i = 0; i < all.size(); ++i) {
-        const Eigen::VectorXf v = VladDescriptor(all[i], codebook);
-        if (global.size() == 0) global.resize(ids.size(), v.size());
-        global.row(i) = v.transpose();
-      }
-    }
-  }
+  const Eigen::MatrixXf global = ComputeGlobalDescriptors(options.database_path, ids, retrieval);
   const auto pairs = ids.empty() ? std::vector<ImagePair>()
                                  : RetrievalPairs(ids, global, retrieval.num_neighbors);
   log << "Retrieval matching: " << pairs.size() << " pairs (top " << retrieval.num_neighbors

@@ -202,23 +202,61 @@ Eigen::VectorXf VladDescriptor(const FeatureDescriptors& d, const VladCodebook& 
   return out;
 }
 
+Eigen::MatrixXf ComputeGlobalDescriptors(const std::string& database_path,
+                                         const std::vector<image_t>& ids,
+                                         const RetrievalOptions& retrieval,
+                                         size_t num_codebook_images) {
+  retrieval.Check();
+  Eigen::MatrixXf global;
+  if (ids.empty()) return global;
+  auto db = Database::Open(database_path);
+  std::vector<FeatureDescriptors> all;
+  all.reserve(ids.size());
+  for (image_t id : ids) {
+    const auto image = db->ReadImage(id);
+    HDDNET_CHECK(image, database_path, ": no image with id ", id);
+    HDDNET_CHECK(db->ReadFeatureRecord(id) && db->ExistsDescriptors(id), database_path,
+                 ": image '", image->name, "' has no HDD-Net features");
+    all.push_back(db->ReadDescriptorsFloat(id));
+  }
+  std::vector<const FeatureDescriptors*> ptrs;
+  for (size_t i = 0; i < all.size() && i < num_codebook_images; ++i) ptrs.push_back(&all[i]);
+  const VladCodebook codebook = TrainVladCodebook(ptrs, retrieval);
+  for (size_t i = 0; i < all.size(); ++i) {
+    const Eigen::VectorXf v = VladDescriptor(all[i], codebook);
+    if (global.size() == 0) global.resize(ids.size(), v.size());
+    global.row(i) = v.transpose();
+  }
+  return global;
+}
+
 std::vector<ImagePair> RetrievalPairs(const std::vector<image_t>& ids, const Eigen::MatrixXf& global,
                                       int num_neighbors) {
-  HDDNET_CHECK(static_cast<Eigen::Index>(ids.size()) == global.rows(), "retrieval: ", ids.size(),
-               " images but ", global.rows(), " global descriptors");
+  return RetrievalPairs(ids, global, ids, global, num_neighbors);
+}
+
+std::vector<ImagePair> RetrievalPairs(const std::vector<image_t>& query_ids,
+                                      const Eigen::MatrixXf& query_global,
+                                      const std::vector<image_t>& database_ids,
+                                      const Eigen::MatrixXf& database_global, int num_neighbors) {
+  HDDNET_CHECK(static_cast<Eigen::Index>(query_ids.size()) == query_global.rows() &&
+                   static_cast<Eigen::Index>(database_ids.size()) == database_global.rows(),
+               "retrieval: ", query_ids.size(), " and ", database_ids.size(), " images but ",
+               query_global.rows(), " and ", database_global.rows(), " global descriptors");
   HDDNET_CHECK(num_neighbors >= 1, "RetrievalMatching.num_neighbors must be >= 1");
-  const Eigen::MatrixXf sim = global * global.transpose();
   std::vector<ImagePair> pairs;
-  const int n = static_cast<int>(ids.size());
-  for (int i = 0; i < n; ++i) {
+  if (query_ids.empty() || database_ids.empty()) return pairs;
+  const Eigen::MatrixXf sim = query_global * database_global.transpose();
+  const int n = static_cast<int>(database_ids.size());
+  for (int i = 0; i < static_cast<int>(query_ids.size()); ++i) {
     std::vector<int> order;
     for (int j = 0; j < n; ++j)
-      if (j != i) order.push_back(j);
+      if (database_ids[j] != query_ids[i]) order.push_back(j);
     const size_t k = std::min<size_t>(num_neighbors, order.size());
     std::partial_sort(order.begin(), order.begin() + k, order.end(), [&](int a, int b) {
       return sim(i, a) > sim(i, b) || (sim(i, a) == sim(i, b) && a < b);
     });
-    for (size_t r = 0; r < k; ++r) pairs.emplace_back(ids[i], ids[order[r]]);
+    for (size_t r = 0; r < k; ++r) pairs.emplace_back(query_ids[i], database_ids[order[r]]);
   }
   return DeduplicatePairs(pairs);
 }

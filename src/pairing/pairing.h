@@ -65,9 +65,23 @@ VladCodebook TrainVladCodebook(const std::vector<const FeatureDescriptors*>& des
 // root, L2-normalised; num_words * D values.
 Eigen::VectorXf VladDescriptor(const FeatureDescriptors& descriptors, const VladCodebook& codebook);
 
+// VLAD global descriptors of the database's images `ids` (rows in that order), from a
+// codebook learnt on the HDD-Net descriptors of the first num_codebook_images of them (all
+// by default). Throws Error naming an image without them.
+Eigen::MatrixXf ComputeGlobalDescriptors(const std::string& database_path,
+                                         const std::vector<image_t>& ids,
+                                         const RetrievalOptions& retrieval,
+                                         size_t num_codebook_images = SIZE_MAX);
 // For every image, its num_neighbors most similar images (dot product of the global
 // descriptors); pairs deduplicated. global.row(i) belongs to image_ids[i].
 std::vector<ImagePair> RetrievalPairs(const std::vector<image_t>& image_ids,
                                       const Eigen::MatrixXf& global, int num_neighbors);
+// For every query, its num_neighbors most similar database images (an image is never its
+// own neighbour; ties go to the lower row): localisation's query-to-reference pairs.
+// query_global.row(i) belongs to query_ids[i], database_global.row(j) to database_ids[j].
+std::vector<ImagePair> RetrievalPairs(const std::vector<image_t>& query_ids,
+                                      const Eigen::MatrixXf& query_global,
+                                      const std::vector<image_t>& database_ids,
+                                      const Eigen::MatrixXf& database_global, int num_neighbors);
 
 }  // namespace hddnet

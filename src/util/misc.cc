@@ -7,6 +7,7 @@
 #include <fstream>
 #include <sstream>
 #include <atomic>
+#include <thread>
 #include <unistd.h>
 
 #include "util/error.h"
@@ -18,6 +19,12 @@ std::string Trim(const std::string& s) {
   while (b < e && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
   while (e > b && std::isspace(static_cast<unsigned char>(s[e - 1]))) --e;
   return s.substr(b, e - b);
+}
+
+int ResolveNumThreads(int requested, int max_useful) {
+  int n = requested;
+  if (n <= 0) n = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  return std::max(1, std::min(n, max_useful));
 }
 
 std::vector<std::string> Split(const std::string& s, char sep) {

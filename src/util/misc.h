@@ -13,6 +13,9 @@ std::string ToLower(std::string s);
 std::vector<double> ParseDoubleList(const std::string& s, const std::string& what);
 std::vector<int> ParseIntList(const std::string& s, const std::string& what);
 
+// Worker threads for `requested` (-1 or 0 = all cores), at most max_useful (>= 1).
+int ResolveNumThreads(int requested, int max_useful);
+
 // Reads a whole file (binary); throws Error naming the file.
 std::string ReadFileToString(const std::string& path);
 // Writes atomically: to a temporary beside it, then rename, so a crash never leaves
