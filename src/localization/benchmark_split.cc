@@ -1,0 +1,153 @@
+#include "localization/benchmark_split.h"
+
+#include <algorithm>
+#include <filesystem>
+#include <sstream>
+
+#include <Eigen/LU>
+#include <opencv2/imgcodecs.hpp>
+
+#include "image/camera_models.h"
+#include "util/error.h"
+#include "util/misc.h"
+
+namespace hddnet {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+ImageIntrinsics PinholeIntrinsics(const std::string& name, const Eigen::Matrix3d& K,
+                                  uint64_t width, uint64_t height) {
+  return {name, kPinhole, width, height, {K(0, 0), K(1, 1), K(0, 2), K(1, 2)}};
+}
+
+std::vector<ReferenceImage> ReadStrechaFolder(const std::string& dir) {
+  std::vector<ReferenceImage> out;
+  const std::string suffix = ".camera";
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string file = entry.path().filename().string();
+    if (file.size() <= suffix.size() || file.compare(file.size() - suffix.size(), suffix.size(), suffix))
+      continue;
+    const StrechaCamera c = ReadStrechaCameraFile(entry.path().string());
+    HDDNET_CHECK(c.width > 0 && c.height > 0, "camera file ", entry.path().string(),
+                 ": no image size (the last line must be 'W H')");
+    out.push_back({PinholeIntrinsics(file.substr(0, file.size() - suffix.size()), c.K,
+                                     c.width, c.height), c.pose});
+  }
+  HDDNET_CHECK(!out.empty(), "no *.camera files in ", dir);
+  return out;
+}
+
+// Middlebury's `<count>` then `name k11..k33 r11..r33 t1 t2 t3` (P = K [R | t]).
+std::vector<ReferenceImage> ReadMiddleburyPar(const std::string& path, const std::string& image_path) {
+  std::istringstream in(ReadFileToString(path));
+  std::string line;
+  int line_number = 0, count = -1;
+  std::vector<ReferenceImage> out;
+  while (std::getline(in, line)) {
+    ++line_number;
+    line = Trim(line);
+    if (line.empty()) continue;
+    std::istringstream ls(line);
+    if (count < 0) {
+      HDDNET_CHECK(static_cast<bool>(ls >> count) && count > 0, path, ":", line_number,
+                   ": expected the camera count");
+      continue;
+    }
+    std::string name;
+    std::vector<double> v(21);
+    ls >> name;
+    for (double& x : v) ls >> x;
+    HDDNET_CHECK(!ls.fail(), path, ":", line_number, ": expected 'name k11..k33 r11..r33 t1 t2 t3'");
+    Eigen::Matrix3d K, R;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) {
+        K(r, c) = v[3 * r + c];
+        R(r, c) = v[9 + 3 * r + c];
+      }
+    }
+    HDDNET_CHECK(std::abs(R.determinant() - 1) < 1e-3, path, ":", line_number,
+                 ": R is not a rotation (det ", R.determinant(), ")");
+    const std::string image = (fs::path(image_path) / name).string();
+    const cv::Mat header = cv::imread(image, cv::IMREAD_UNCHANGED);
+    HDDNET_CHECK(!header.empty(), path, ":", line_number, ": cannot read the image ", image,
+                 " (its size is the camera's)");
+    ReferenceImage r;
+    r.intrinsics = PinholeIntrinsics(name, K, header.cols, header.rows);
+    r.pose.R = R;
+    r.pose.t = Eigen::Vector3d(v[18], v[19], v[20]);
+    out.push_back(r);
+  }
+  HDDNET_CHECK(count > 0 && static_cast<int>(out.size()) == count, path, ": announces ", count,
+               " cameras but lists ", out.size());
+  return out;
+}
+
+}  // namespace
+
+std::vector<ReferenceImage> ReadGroundTruthCameras(const std::string& colmap_executable,
+                                                   const std::string& ground_truth_path,
+                                                   const std::string& image_path,
+                                                   const std::string& work_path) {
+  HDDNET_CHECK(fs::exists(ground_truth_path), "ground truth ", ground_truth_path, " does not exist");
+  std::vector<ReferenceImage> out;
+  if (fs::is_regular_file(ground_truth_path)) {
+    out = ReadMiddleburyPar(ground_truth_path, image_path);
+  } else if (fs::exists(fs::path(ground_truth_path) / "cameras.txt") ||
+             fs::exists(fs::path(ground_truth_path) / "cameras.bin")) {
+    out = ReadReferenceImages(colmap_executable, ground_truth_path, "", work_path);
+  } else {
+    out = ReadStrechaFolder(ground_truth_path);
+  }
+  std::sort(out.begin(), out.end(), [](const ReferenceImage& a, const ReferenceImage& b) {
+    return a.intrinsics.name < b.intrinsics.name;
+  });
+  return out;
+}
+
+void LocalizationSplitOptions::Check() const {
+  HDDNET_CHECK(query_every >= 2, "query_every must be >= 2, got ", query_every);
+  HDDNET_CHECK(query_offset >= 0 && query_offset < query_every,
+               "query_offset must be in [0, query_every), got ", query_offset);
+}
+
+LocalizationSplit SplitCameras(const std::vector<ReferenceImage>& cameras,
+                               const LocalizationSplitOptions& options) {
+  options.Check();
+  LocalizationSplit split;
+  for (size_t i = 0; i < cameras.size(); ++i) {
+    const bool query = static_cast<int>(i % options.query_every) == options.query_offset;
+    (query ? split.queries : split.references).push_back(cameras[i]);
+  }
+  HDDNET_CHECK(split.references.size() >= 2 && !split.queries.empty(), "a split of ",
+               cameras.size(), " cameras needs at least 2 reference images and 1 query");
+  return split;
+}
+
+void WriteLocalizationSplit(const LocalizationSplit& split, const std::string& output_path) {
+  fs::create_directories(output_path);
+  const fs::path out(output_path);
+  std::vector<NvmCamera> nvm;
+  std::vector<ImageIntrinsics> reference_intrinsics, query_intrinsics;
+  for (const ReferenceImage& r : split.references) {
+    NvmCamera c;
+    c.name = r.intrinsics.name;
+    c.focal_length = CameraModelMeanFocalLength(r.intrinsics.model_id, r.intrinsics.params);
+    c.center = r.pose.Center();
+    c.pose = r.pose;
+    nvm.push_back(c);
+    reference_intrinsics.push_back(r.intrinsics);
+  }
+  PoseList truth;
+  for (const ReferenceImage& q : split.queries) {
+    query_intrinsics.push_back(q.intrinsics);
+    truth.emplace_back(q.intrinsics.name, q.pose);
+  }
+  WriteNvmCameras((out / "reference.nvm").string(), nvm);
+  WriteIntrinsicsList((out / "database_intrinsics.txt").string(), reference_intrinsics);
+  WriteIntrinsicsList((out / "queries_with_intrinsics.txt").string(), query_intrinsics);
+  WritePoseFile((out / "queries_ground_truth.txt").string(), truth);
+}
+
+}  // namespace hddnet

@@ -1,0 +1,270 @@
+#include "localization/localizer.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <map>
+#include <set>
+#include <sstream>
+#include <thread>
+#include <unordered_map>
+
+#include "database/database.h"
+#include "image/camera_models.h"
+#include "util/error.h"
+#include "util/misc.h"
+
+namespace hddnet {
+
+void LocalizerOptions::Check() const {
+  pose.Check();
+  HDDNET_CHECK(match_source == "auto" || match_source == "raw" || match_source == "verified",
+               "Localizer.match_source must be auto, raw or verified, got '", match_source, "'");
+  HDDNET_CHECK(num_threads == -1 || num_threads >= 1,
+               "Localizer.num_threads must be -1 (all cores) or >= 1, got ", num_threads);
+}
+
+namespace {
+
+struct ReferenceEntry {
+  image_t database_id = 0;
+  const ModelImage* model = nullptr;
+};
+
+// The reference images the pairs name, checked against the database once (before the
+// threads start), so that a model triangulated from another database is an error, not
+// correspondences to the wrong points.
+std::map<std::string, ReferenceEntry> CheckReferenceImages(
+    const Database& database, const Reconstruction& reference,
+    const std::vector<std::pair<std::string, std::string>>& pairs) {
+  std::map<std::string, ReferenceEntry> out;
+  for (const auto& p : pairs) {
+    if (out.count(p.second)) continue;
+    const ModelImage* image = reference.FindImageWithName(p.second);
+    HDDNET_CHECK(image, "reference image '", p.second, "' is not in the reference model");
+    const auto record = database.ReadImageWithName(p.second);
+    HDDNET_CHECK(record, "reference image '", p.second, "' is not in the database ",
+                 database.path());
+    HDDNET_CHECK(database.ExistsKeypoints(record->image_id), "reference image '", p.second,
+                 "' has no keypoints in the database ", database.path());
+    const size_t num_keypoints = database.ReadKeypoints(record->image_id).size();
+    HDDNET_CHECK(num_keypoints == image->points2D.size(), "reference image '", p.second,
+                 "' has ", image->points2D.size(), " 2D points in the reference model but ",
+                 num_keypoints, " keypoints in the database ", database.path(),
+                 ": the model was not triangulated from this database's features");
+    out[p.second] = {record->image_id, image};
+  }
+  return out;
+}
+
+QueryResult LocalizeOne(const Database& database, const Reconstruction& reference,
+                        const LocalizationQuery& query,
+                        const std::vector<const std::string*>& reference_names,
+                        const std::map<std::string, ReferenceEntry>& references,
+                        const LocalizerOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  QueryResult r;
+  r.name = query.name;
+  const auto record = database.ReadImageWithName(query.name);
+  HDDNET_CHECK(record, "query '", query.name, "' is not in the database ", database.path());
+  HDDNET_CHECK(database.ExistsKeypoints(record->image_id), "query '", query.name,
+               "' has no keypoints in the database ", database.path());
+  const FeatureKeypoints keypoints = database.ReadKeypoints(record->image_id);
+
+  // (query keypoint, 3D point) once each, in first-seen order (deterministic).
+  std::vector<Eigen::Vector2d> points2D;
+  std::vector<Eigen::Vector3d> points3D;
+  std::set<std::pair<uint32_t, point3D_t>> seen;
+  const std::string* best_reference = nullptr;
+  int best_matches = -1;
+  for (const std::string* name : reference_names) {
+    const ReferenceEntry& ref = references.at(*name);
+    FeatureMatches matches;
+    const bool want_verified = options.match_source != "raw";
+    std::optional<TwoViewGeometry> geometry;
+    if (want_verified) geometry = database.ReadTwoViewGeometry(record->image_id, ref.database_id);
+    if (geometry) {
+      matches = std::move(geometry->inlier_matches);
+    } else if (options.match_source != "verified") {
+      matches = database.ReadMatches(record->image_id, ref.database_id);
+    }
+    if (static_cast<int>(matches.size()) > best_matches) {
+      best_matches = static_cast<int>(matches.size());
+      best_reference = name;
+    }
+    if (matches.empty()) continue;
+    ++r.num_pairs;
+    r.num_matches += static_cast<int>(matches.size());
+    for (const FeatureMatch& m : matches) {
+      HDDNET_CHECK(m.first < keypoints.size() && m.second < ref.model->point3D_ids.size(),
+                   "a match of the pair '", query.name, "' - '", *name, "' in ", database.path(),
+                   " indexes past the keypoints");
+      const point3D_t id = ref.model->point3D_ids[m.second];
+      if (id == kInvalidPoint3DId || !seen.insert({m.first, id}).second) continue;
+      points2D.emplace_back(keypoints[m.first].x, keypoints[m.first].y);
+      points3D.push_back(reference.points3D.at(id).xyz);
+    }
+  }
+  r.num_correspondences = static_cast<int>(points2D.size());
+
+  if (r.num_correspondences >= 4) {
+    const AbsolutePoseResult pose = EstimateAbsolutePose(
+        query.camera_model_id, query.camera_params, points2D, points3D, options.pose);
+    r.num_inliers = pose.num_inliers;
+    r.num_trials = pose.num_trials;
+    r.mean_inlier_error = pose.mean_inlier_error;
+    if (pose.success) {
+      r.localized = true;
+      r.pose = pose.pose;
+    } else {
+      r.failure = Msg("too few inliers (", pose.num_inliers, " of ", r.num_correspondences,
+                      " correspondences; need ", options.pose.min_num_inliers, " and ratio ",
+                      options.pose.min_inlier_ratio, ")");
+    }
+  } else {
+    r.failure = reference_names.empty()
+                    ? std::string("no query-reference pairs")
+                    : Msg("too few 2D-3D correspondences (", r.num_correspondences, ")");
+  }
+  if (!r.localized) {
+    // hloc's fallback: the pose of the best-matching reference image (or, with no pairs,
+    // of the model's first image), so the submission still has a line for this query.
+    const ModelImage* fallback =
+        best_reference ? references.at(*best_reference).model : &reference.images.begin()->second;
+    r.fallback_image = fallback->name;
+    r.pose = fallback->pose;
+  }
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return r;
+}
+
+}  // namespace
+
+std::vector<QueryResult> LocalizeQueries(
+    const std::string& database_path, const Reconstruction& reference,
+    const std::vector<LocalizationQuery>& queries,
+    const std::vector<std::pair<std::string, std::string>>& pairs,
+    const LocalizerOptions& options) {
+  options.Check();
+  HDDNET_CHECK(!reference.images.empty(), "the reference model has no images");
+  HDDNET_CHECK(!reference.points3D.empty(),
+               "the reference model has no 3D points: triangulate it first "
+               "(hddnet_colmap point_triangulator)");
+  std::map<std::string, size_t> query_index;
+  for (size_t i = 0; i < queries.size(); ++i) {
+    HDDNET_CHECK(query_index.emplace(queries[i].name, i).second, "query '", queries[i].name,
+                 "' is listed twice");
+    HDDNET_CHECK(CameraModelSupportsProjection(queries[i].camera_model_id), "query '",
+                 queries[i].name, "': camera model ", CameraModelIdToName(queries[i].camera_model_id),
+                 " is not supported by the localiser");
+    HDDNET_CHECK(!reference.FindImageWithName(queries[i].name), "query '", queries[i].name,
+                 "' is also a reference image of the model");
+  }
+  // Reference names per query, in pair order, each once.
+  std::vector<std::vector<const std::string*>> reference_names(queries.size());
+  std::vector<std::pair<std::string, std::string>> query_pairs;
+  {
+    std::set<std::pair<std::string, std::string>> seen;
+    for (const auto& p : pairs) {
+      if (!query_index.count(p.first) && reference.FindImageWithName(p.first) &&
+          reference.FindImageWithName(p.second))
+        continue;  // a reference-reference pair: triangulation's, not localisation's
+      HDDNET_CHECK(query_index.count(p.first), "pair '", p.first, "' - '", p.second,
+                   "': '", p.first, "' is not a query");
+      if (seen.insert(p).second) query_pairs.push_back(p);
+    }
+  }
+  std::unique_ptr<Database> database = Database::Open(database_path);
+  const std::map<std::string, ReferenceEntry> references =
+      CheckReferenceImages(*database, reference, query_pairs);
+  for (const auto& p : query_pairs)
+    reference_names[query_index.at(p.first)].push_back(&references.find(p.second)->first);
+
+  std::vector<QueryResult> results(queries.size());
+  const int num_threads = ResolveNumThreads(options.num_threads, static_cast<int>(queries.size()));
+  std::atomic<size_t> next{0};
+  std::vector<std::string> errors(num_threads);
+  auto work = [&](int thread, const Database& db) {
+    try {
+      for (size_t i = next++; i < queries.size(); i = next++)
+        results[i] = LocalizeOne(db, reference, queries[i], reference_names[i], references, options);
+    } catch (const std::exception& e) {
+      errors[thread] = e.what();
+      next = queries.size();  // stop the others
+    }
+  };
+  if (num_threads == 1) {
+    work(0, *database);
+  } else {
+    // One connection per thread: a Database is not thread-safe, SQLite readers are.
+    std::vector<std::thread> threads;
+    for (int t = 0; t < num_threads; ++t) {
+      threads.emplace_back([&, t] {
+        try {
+          const std::unique_ptr<Database> db = Database::Open(database_path);
+          work(t, *db);
+        } catch (const std::exception& e) {
+          errors[t] = e.what();
+          next = queries.size();
+        }
+      });
+    }
+    for (auto& t : threads) t.join();
+  }
+  for (const std::string& e : errors) HDDNET_CHECK(e.empty(), e);
+  return results;
+}
+
+std::vector<std::pair<std::string, std::string>> ReadQueryPairs(
+    const std::string& path, const std::vector<LocalizationQuery>& queries,
+    const Reconstruction& reference) {
+  std::set<std::string> query_names;
+  for (const auto& q : queries) query_names.insert(q.name);
+  std::istringstream in(ReadFileToString(path));
+  std::vector<std::pair<std::string, std::string>> pairs;
+  std::string line;
+  int line_number = 0;
+  while (std::getline(in, line)) {
+    ++line_number;
+    line = Trim(line);
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    std::string a, b;
+    HDDNET_CHECK(static_cast<bool>(ls >> a >> b), path, ":", line_number,
+                 ": expected two image names, got '", line, "'");
+    const bool a_query = query_names.count(a) > 0, b_query = query_names.count(b) > 0;
+    const bool a_reference = reference.FindImageWithName(a) != nullptr;
+    const bool b_reference = reference.FindImageWithName(b) != nullptr;
+    for (const auto* n : {&a, &b}) {
+      const bool q = n == &a ? a_query : b_query, ref = n == &a ? a_reference : b_reference;
+      HDDNET_CHECK(q || ref, path, ":", line_number, ": '", *n,
+                   "' is neither a query (of the query list) nor an image of the reference model");
+    }
+    if (a_reference && b_reference) continue;  // a reference-reference pair: triangulation's
+    HDDNET_CHECK(!(a_query && b_query), path, ":", line_number, ": '", a, "' and '", b,
+                 "' are both queries; a query is localised against reference images only");
+    pairs.emplace_back(a_query ? a : b, a_query ? b : a);
+  }
+  return pairs;
+}
+
+void WriteLocalizationResults(const std::vector<QueryResult>& results,
+                              const std::string& poses_path, const std::string& report_path) {
+  PoseList poses;
+  std::ostringstream report;
+  report.precision(6);
+  report << "# name\tstatus\tfallback_image\tpairs\tmatches\tcorrespondences\tinliers\t"
+            "mean_inlier_error_px\ttrials\tseconds\tfailure\n";
+  for (const QueryResult& r : results) {
+    poses.emplace_back(r.name, r.pose);
+    report << r.name << '\t' << (r.localized ? "localized" : "fallback") << '\t'
+           << (r.localized ? "-" : r.fallback_image) << '\t' << r.num_pairs << '\t'
+           << r.num_matches << '\t' << r.num_correspondences << '\t' << r.num_inliers << '\t'
+           << r.mean_inlier_error << '\t' << r.num_trials << '\t' << r.seconds << '\t'
+           << (r.failure.empty() ? "-" : r.failure) << '\n';
+  }
+  WritePoseFile(poses_path, poses);
+  if (!report_path.empty()) WriteFileAtomic(report_path, report.str());
+}
+
+}  // namespace hddnet
