@@ -11,4 +11,11 @@ int RunSequentialMatcher(int argc, char** argv);
 int RunRetrievalMatcher(int argc, char** argv);
 int RunMapperCommand(int argc, char** argv);
 int RunModelAnalyzerCommand(int argc, char** argv);
+int RunLocalizationSplit(int argc, char** argv);
+int RunPointTriangulatorCommand(int argc, char** argv);
+int RunSetIntrinsics(int argc, char** argv);
+int RunPairsFromRetrieval(int argc, char** argv);
+int RunPairsFromCovisibility(int argc, char** argv);
+int RunLocalizer(int argc, char** argv);
+int RunLocalizationEvaluator(int argc, char** argv);
 }  // namespace hddnet

@@ -42,6 +42,22 @@ const std::vector<Command>& Commands() {
       {"model_analyzer", hddnet::RunModelAnalyzerCommand,
        "statistics of a model (ETH benchmark columns), as text and JSON; pose errors vs ground truth"},
 #endif
+#ifdef HDDNET_HAVE_LOCALIZATION_COMMANDS
+      {"localization_split", hddnet::RunLocalizationSplit,
+       "make a localisation benchmark (Aachen layout) from ground-truth cameras: every k-th view a query"},
+      {"point_triangulator", hddnet::RunPointTriangulatorCommand,
+       "triangulate a reference model of known poses (NVM or COLMAP) with colmap point_triangulator"},
+      {"set_intrinsics", hddnet::RunSetIntrinsics,
+       "write known intrinsics (e.g. the queries') into a database's cameras, marked as known"},
+      {"pairs_from_retrieval", hddnet::RunPairsFromRetrieval,
+       "query-to-reference pairs: top-k reference images per query by VLAD"},
+      {"pairs_from_covisibility", hddnet::RunPairsFromCovisibility,
+       "reference pairs: the images sharing the most 3D points in a model"},
+      {"localizer", hddnet::RunLocalizer,
+       "localise queries against a triangulated reference model (P3P LO-RANSAC + Ceres), one pose per query"},
+      {"localization_evaluator", hddnet::RunLocalizationEvaluator,
+       "position and rotation errors of localised queries, percentages within thresholds"},
+#endif
   };
   return commands;
 }

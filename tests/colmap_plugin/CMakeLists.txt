@@ -11,3 +11,10 @@ hddnet_add_test(colmap_plugin_matcher_test
   LIBS hddnet_database hddnet_util)
 add_dependencies(colmap_plugin_matcher_test hddnet_colmap)
 target_include_directories(colmap_plugin_matcher_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+
+# The localisation commands (colmap_plugin/localization_commands.cc), end to end.
+hddnet_add_test(colmap_plugin_localization_test
+  localization_commands_test.cc
+  LIBS hddnet_localization hddnet_util)
+add_dependencies(colmap_plugin_localization_test hddnet_colmap)
+target_include_directories(colmap_plugin_localization_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)
