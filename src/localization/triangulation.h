@@ -35,8 +35,8 @@ std::vector<ReferenceImage> ReadReferenceImages(const std::string& colmap_execut
 // The empty model point_triangulator starts from: one camera per database camera used,
 // with the given intrinsics (they override the database's, as COLMAP does with a model's
 // cameras), the reference images with their database ids and poses and no 2D points.
-// `other_cameras` (e.g. the queries' intrinsics) add cameras only, so that
-// `colmap image_registrator` on the result uses the queries' true intrinsics. Throws Error
+// `other_cameras` add cameras only (WriteKnownIntrinsics checks its list this way; a text
+// model cannot mark a focal length as known, so it does not help image_registrator). Throws Error
 // for an image missing from the database, a size that differs from the database camera's,
 // and two images of one database camera with different intrinsics.
 Reconstruction BuildEmptyReferenceModel(const Database& database,
