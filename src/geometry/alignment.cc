@@ -37,19 +37,18 @@ Similarity3 EstimateSimilarity(const Eigen::Matrix3Xd& src, const Eigen::Matrix3
   return sim;
 }
 
-namespace {
 double Median(std::vector<double> v) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
   const size_t n = v.size();
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
+
 // atan2 of the quaternion keeps small angles exact (acos of the trace does not).
 double RotationAngleDeg(const Eigen::Matrix3d& R) {
   const Eigen::Quaterniond q(R);
   return 2 * std::atan2(q.vec().norm(), std::abs(q.w())) * 180.0 / M_PI;
 }
-}  // namespace
 
 PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& ground_truth) {
   PoseErrors e;

@@ -30,6 +30,11 @@ struct Similarity3 {
 // Error with fewer than 3 points or when the source points are (nearly) collinear.
 Similarity3 EstimateSimilarity(const Eigen::Matrix3Xd& src, const Eigen::Matrix3Xd& dst);
 
+// Median of the values (mean of the middle two for an even count; 0 when empty).
+double Median(std::vector<double> values);
+// Angle of a rotation matrix, degrees in [0, 180].
+double RotationAngleDeg(const Eigen::Matrix3d& R);
+
 struct PoseErrors {
   int num_ground_truth = 0;
   int num_compared = 0;  // estimated images that have ground truth

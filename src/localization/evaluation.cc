@@ -5,8 +5,6 @@
 #include <limits>
 #include <sstream>
 
-#include <Eigen/Geometry>
-
 #include "sfm/model_analyzer.h"
 #include "util/error.h"
 #include "util/misc.h"
@@ -34,22 +32,9 @@ std::vector<PoseThreshold> ParseThresholds(const std::string& text, const std::s
 QueryError ComputeQueryError(const CameraPose& estimated, const CameraPose& ground_truth) {
   QueryError e;
   e.position = (estimated.Center() - ground_truth.Center()).norm();
-  // atan2 of the quaternion keeps small angles exact (acos of the trace does not).
-  const Eigen::Quaterniond q(estimated.R * ground_truth.R.transpose());
-  e.rotation_deg = 2 * std::atan2(q.vec().norm(), std::abs(q.w())) * 180 / M_PI;
+  e.rotation_deg = RotationAngleDeg(estimated.R * ground_truth.R.transpose());
   return e;
 }
-
-namespace {
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  const size_t n = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + n, v.end());
-  if (v.size() % 2) return v[n];
-  const double hi = v[n];
-  return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + n));
-}
-}  // namespace
 
 double MedianSceneDistance(const Reconstruction& model) {
   std::vector<double> per_image;
