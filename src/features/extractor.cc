@@ -6,7 +6,6 @@
 #include <numeric>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
-#include <thread>
 
 #include "features/keypoint_selection.h"
 #include "nets/autocast.h"
@@ -146,9 +145,7 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       device_ = torch::Device(torch::kCUDA);
       model_->to(device_);
     }
-    const int threads = options_.num_threads > 0
-                            ? options_.num_threads
-                            : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    const int threads = ResolveNumThreads(options_.num_threads);
     torch::set_num_threads(threads);
   }
 

@@ -4,7 +4,6 @@
 #include <cmath>
 #include <filesystem>
 #include <sstream>
-#include <thread>
 
 #include "sfm/colmap_runner.h"
 #include "util/error.h"
@@ -66,9 +65,7 @@ void VerifyWithColmap(const std::string& database_path,
   for (const auto& p : name_pairs) list += p.first + " " + p.second + "\n";
   const std::string list_path = (fs::path(work) / "pairs.txt").string();
   WriteFileAtomic(list_path, list);
-  const int threads = options.num_threads > 0
-                          ? options.num_threads
-                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int threads = ResolveNumThreads(options.num_threads);
   RunColmap(ColmapExecutable(options.colmap_executable),
             {"matches_importer", "--database_path", database_path, "--match_list_path", list_path,
              "--match_type", "pairs", "--SiftMatching.use_gpu", "0",

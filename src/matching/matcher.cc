@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "util/error.h"
+#include "util/misc.h"
 
 // The nearest-neighbour search is a fused kernel: a register-blocked product of MR rows of
 // image 1 with a panel of image-2 columns (packed so that each k gives a contiguous run of
@@ -46,11 +47,6 @@ inline void MergeBest(Nearest* into, const Nearest& other) {
   }
 }
 
-int NumThreads(int requested, int64_t num_blocks) {
-  int n = requested;
-  if (n <= 0) n = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  return static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(n, num_blocks)));
-}
 
 #define HDDNET_ALWAYS_INLINE inline __attribute__((always_inline))
 
@@ -391,7 +387,9 @@ std::vector<std::pair<uint32_t, uint32_t>> MatchDescriptors(const FeatureDescrip
   p.cross_check = options.cross_check;
 
   const int64_t num_strips = (n1 + block - 1) / block;
-  const int num_threads = NumThreads(options.num_threads, num_strips);
+  const int num_threads = ResolveNumThreads(
+      options.num_threads,
+      static_cast<int>(std::min<int64_t>(num_strips, std::numeric_limits<int>::max())));
   std::vector<Nearest> rows(n1);
   std::vector<Scratch> scratch(num_threads);
   std::atomic<int64_t> next_strip{0};

@@ -2,10 +2,10 @@
 
 #include <algorithm>
 #include <filesystem>
-#include <thread>
 
 #include "sfm/colmap_runner.h"
 #include "util/error.h"
+#include "util/misc.h"
 
 namespace hddnet {
 
@@ -44,9 +44,7 @@ MapperResult RunMapper(const MapperOptions& options) {
   const std::string log =
       options.log_path.empty() ? (fs::path(options.output_path) / "mapper.log").string()
                                : options.log_path;
-  const int threads = options.num_threads > 0
-                          ? options.num_threads
-                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int threads = ResolveNumThreads(options.num_threads);
   std::vector<std::string> args = {"mapper", "--database_path", options.database_path,
                                    "--image_path", options.image_path, "--output_path",
                                    options.output_path, "--Mapper.num_threads",

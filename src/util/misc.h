@@ -1,4 +1,5 @@
 #pragma once
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -14,7 +15,7 @@ std::vector<double> ParseDoubleList(const std::string& s, const std::string& wha
 std::vector<int> ParseIntList(const std::string& s, const std::string& what);
 
 // Worker threads for `requested` (-1 or 0 = all cores), at most max_useful (>= 1).
-int ResolveNumThreads(int requested, int max_useful);
+int ResolveNumThreads(int requested, int max_useful = std::numeric_limits<int>::max());
 
 // Reads a whole file (binary); throws Error naming the file.
 std::string ReadFileToString(const std::string& path);
