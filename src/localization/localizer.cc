@@ -218,33 +218,27 @@ std::vector<QueryResult> LocalizeQueries(
 std::vector<std::pair<std::string, std::string>> ReadQueryPairs(
     const std::string& path, const std::vector<LocalizationQuery>& queries,
     const Reconstruction& reference) {
-  std::set<std::string> query_names;
+  std::set<std::string> query_names, reference_names;  // looked up twice per line
   for (const auto& q : queries) query_names.insert(q.name);
-  std::istringstream in(ReadFileToString(path));
+  for (const auto& [id, image] : reference.images) reference_names.insert(image.name);
   std::vector<std::pair<std::string, std::string>> pairs;
-  std::string line;
-  int line_number = 0;
-  while (std::getline(in, line)) {
-    ++line_number;
-    line = Trim(line);
-    if (line.empty() || line[0] == '#') continue;
+  ForEachDataLine(path, [&](const std::string& line, int line_number) {
     std::istringstream ls(line);
     std::string a, b;
     HDDNET_CHECK(static_cast<bool>(ls >> a >> b), path, ":", line_number,
                  ": expected two image names, got '", line, "'");
     const bool a_query = query_names.count(a) > 0, b_query = query_names.count(b) > 0;
-    const bool a_reference = reference.FindImageWithName(a) != nullptr;
-    const bool b_reference = reference.FindImageWithName(b) != nullptr;
-    for (const auto* n : {&a, &b}) {
-      const bool q = n == &a ? a_query : b_query, ref = n == &a ? a_reference : b_reference;
-      HDDNET_CHECK(q || ref, path, ":", line_number, ": '", *n,
+    const bool a_reference = reference_names.count(a) > 0, b_reference = reference_names.count(b) > 0;
+    for (const auto& [name, known] : {std::make_pair(&a, a_query || a_reference),
+                                      std::make_pair(&b, b_query || b_reference)}) {
+      HDDNET_CHECK(known, path, ":", line_number, ": '", *name,
                    "' is neither a query (of the query list) nor an image of the reference model");
     }
-    if (a_reference && b_reference) continue;  // a reference-reference pair: triangulation's
+    if (a_reference && b_reference) return;  // a reference-reference pair: triangulation's
     HDDNET_CHECK(!(a_query && b_query), path, ":", line_number, ": '", a, "' and '", b,
                  "' are both queries; a query is localised against reference images only");
     pairs.emplace_back(a_query ? a : b, a_query ? b : a);
-  }
+  });
   return pairs;
 }
 

@@ -12,17 +12,13 @@
 namespace hddnet {
 
 std::vector<std::string> ReadNameColumn(const std::string& path) {
-  std::istringstream in(ReadFileToString(path));
   std::vector<std::string> names;
-  std::string line;
-  while (std::getline(in, line)) {
-    line = Trim(line);
-    if (line.empty() || line[0] == '#') continue;
+  ForEachDataLine(path, [&](const std::string& line, int) {
     std::istringstream ls(line);
     std::string name;
     ls >> name;
     names.push_back(name);
-  }
+  });
   HDDNET_CHECK(!names.empty(), path, ": no image names");
   return names;
 }

@@ -112,15 +112,9 @@ void CreateFolder(const std::string& dir) {
 }
 
 std::map<uint32_t, ModelCamera> ReadCamerasText(const std::string& path) {
-  std::istringstream in(ReadFileToString(path));
   std::map<uint32_t, ModelCamera> cameras;
   std::map<uint32_t, int> line_of;
-  std::string line;
-  int line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    line = Trim(line);
-    if (line.empty() || line[0] == '#') continue;
+  ForEachDataLine(path, [&](const std::string& line, int line_no) {
     const std::string where = Where(path, line_no);
     const std::vector<std::string> f = Fields(line);
     HDDNET_CHECK(f.size() >= 4, where, "expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]");
@@ -136,7 +130,7 @@ std::map<uint32_t, ModelCamera> ReadCamerasText(const std::string& path) {
     const auto [it, added] = line_of.emplace(c.camera_id, line_no);
     HDDNET_CHECK(added, where, "camera id ", c.camera_id, " already defined on line ", it->second);
     cameras[c.camera_id] = std::move(c);
-  }
+  });
   return cameras;
 }
 
@@ -196,14 +190,8 @@ std::map<uint32_t, ModelImage> ReadImagesText(const std::string& path,
 std::map<point3D_t, ModelPoint3D> ReadPoints3DText(const std::string& path) {
   std::map<point3D_t, ModelPoint3D> points;
   if (!fs::exists(path)) return points;  // no points3D.txt: no points
-  std::istringstream in(ReadFileToString(path));
   std::map<point3D_t, int> line_of;
-  std::string line;
-  int line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    line = Trim(line);
-    if (line.empty() || line[0] == '#') continue;
+  ForEachDataLine(path, [&](const std::string& line, int line_no) {
     const std::string where = Where(path, line_no);
     const std::vector<std::string> f = Fields(line);
     HDDNET_CHECK(f.size() >= 8 && f.size() % 2 == 0, where, "expected POINT3D_ID X Y Z R G B ERROR "
@@ -221,7 +209,7 @@ std::map<point3D_t, ModelPoint3D> ReadPoints3DText(const std::string& path) {
     const auto [it, added] = line_of.emplace(p.point3D_id, line_no);
     HDDNET_CHECK(added, where, "point id ", p.point3D_id, " already defined on line ", it->second);
     points[p.point3D_id] = std::move(p);
-  }
+  });
   return points;
 }
 
@@ -463,15 +451,9 @@ void WriteNvmCameras(const std::string& path, const std::vector<NvmCamera>& came
 }
 
 std::vector<ImageIntrinsics> ReadIntrinsicsList(const std::string& path) {
-  std::istringstream in(ReadFileToString(path));
   std::vector<ImageIntrinsics> list;
   std::unordered_map<std::string, int> line_of;
-  std::string line;
-  int line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    line = Trim(line);
-    if (line.empty() || line[0] == '#') continue;
+  ForEachDataLine(path, [&](const std::string& line, int line_no) {
     const std::string where = Where(path, line_no);
     const std::vector<std::string> f = Fields(line);
     HDDNET_CHECK(f.size() >= 4, where, "expected 'name MODEL WIDTH HEIGHT params...', got ",
@@ -489,7 +471,7 @@ std::vector<ImageIntrinsics> ReadIntrinsicsList(const std::string& path) {
     HDDNET_CHECK(added, where, "image '", x.name, "' is listed again (first on line ", it->second,
                  ")");
     list.push_back(std::move(x));
-  }
+  });
   return list;
 }
 
@@ -510,15 +492,9 @@ void WriteIntrinsicsList(const std::string& path, const std::vector<ImageIntrins
 }
 
 PoseList ReadPoseFile(const std::string& path) {
-  std::istringstream in(ReadFileToString(path));
   PoseList poses;
   std::unordered_map<std::string, int> line_of;
-  std::string line;
-  int line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
-    line = Trim(line);
-    if (line.empty() || line[0] == '#') continue;
+  ForEachDataLine(path, [&](const std::string& line, int line_no) {
     const std::string where = Where(path, line_no);
     const std::vector<std::string> f = Fields(line);
     HDDNET_CHECK(f.size() == 8, where, "expected 'name qw qx qy qz tx ty tz' (8 fields), got ",
@@ -526,7 +502,7 @@ PoseList ReadPoseFile(const std::string& path) {
     const auto [it, added] = line_of.emplace(f[0], line_no);
     HDDNET_CHECK(added, where, "image '", f[0], "' has a pose already (line ", it->second, ")");
     poses.emplace_back(f[0], ParsePose(f, 1, where));
-  }
+  });
   return poses;
 }
 

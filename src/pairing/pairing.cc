@@ -60,12 +60,9 @@ std::vector<ImagePair> ExhaustivePairs(const std::vector<image_t>& ids, int bloc
 }
 
 PairList ReadPairList(const std::string& path, const Database& database) {
-  std::istringstream in(ReadFileToString(path));
   PairList result;
   std::vector<ImagePair> raw;
   std::set<std::string> missing;
-  std::string line;
-  int line_no = 0;
   auto lookup = [&](const std::string& name, image_t* id) {
     const auto image = database.ReadImageWithName(name);
     if (!image) {
@@ -75,10 +72,7 @@ PairList ReadPairList(const std::string& path, const Database& database) {
     *id = image->image_id;
     return true;
   };
-  while (std::getline(in, line)) {
-    ++line_no;
-    line = Trim(line);
-    if (line.empty() || line[0] == '#') continue;
+  ForEachDataLine(path, [&](const std::string& line, int line_no) {
     std::istringstream ls(line);
     std::string a, b;
     ls >> a >> b;
@@ -87,7 +81,7 @@ PairList ReadPairList(const std::string& path, const Database& database) {
     const bool ok_a = lookup(a, &ia);
     const bool ok_b = lookup(b, &ib);
     if (ok_a && ok_b) raw.emplace_back(ia, ib);
-  }
+  });
   result.pairs = DeduplicatePairs(raw, &result.num_self, &result.num_duplicates);
   return result;
 }

@@ -383,14 +383,8 @@ void WriteScene(const std::vector<SceneView>& views, const std::string& dir) {
 }
 
 std::vector<SceneView> ReadSceneCameras(const std::string& cameras_txt) {
-  std::istringstream in(ReadFileToString(cameras_txt));
   std::vector<SceneView> views;
-  std::string line;
-  int line_number = 0;
-  while (std::getline(in, line)) {
-    ++line_number;
-    line = Trim(line);
-    if (line.empty() || line[0] == '#') continue;
+  ForEachDataLine(cameras_txt, [&](const std::string& line, int line_number) {
     std::istringstream ls(line);
     SceneView v;
     double fx, fy, cx, cy;
@@ -404,7 +398,7 @@ std::vector<SceneView> ReadSceneCameras(const std::string& cameras_txt) {
                  ": expected NAME fx fy cx cy R11..R33 t1 t2 t3 (17 fields)");
     v.K << fx, 0, cx, 0, fy, cy, 0, 0, 1;
     views.push_back(std::move(v));
-  }
+  });
   return views;
 }
 

@@ -79,6 +79,18 @@ std::string ReadFileToString(const std::string& path) {
   return os.str();
 }
 
+void ForEachDataLine(const std::string& path,
+                     const std::function<void(const std::string& line, int line_number)>& fn) {
+  std::istringstream in(ReadFileToString(path));
+  std::string line;
+  int line_number = 0;
+  while (std::getline(in, line)) {
+    ++line_number;
+    line = Trim(line);
+    if (!line.empty() && line[0] != '#') fn(line, line_number);
+  }
+}
+
 void WriteFileAtomic(const std::string& path, const std::string& content) {
   // A temporary name unique to this process and call: concurrent writers of the same
   // file (parallel test processes, two runs) never share a temporary.

@@ -1,4 +1,5 @@
 #pragma once
+#include <functional>
 #include <limits>
 #include <string>
 #include <vector>
@@ -19,6 +20,10 @@ int ResolveNumThreads(int requested, int max_useful = std::numeric_limits<int>::
 
 // Reads a whole file (binary); throws Error naming the file.
 std::string ReadFileToString(const std::string& path);
+// Calls fn(line, line_number) for each line of a text file that is neither blank nor a
+// '#' comment, trimmed, with its 1-based number (for errors naming file and line).
+void ForEachDataLine(const std::string& path,
+                     const std::function<void(const std::string& line, int line_number)>& fn);
 // Writes atomically: to a temporary beside it, then rename, so a crash never leaves
 // half a file.
 void WriteFileAtomic(const std::string& path, const std::string& content);

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <utility>
+#include <vector>
 
 #include "util/error.h"
 
@@ -44,6 +46,18 @@ TEST(Misc, WriteFileAtomicReplacesContent) {
   for (const auto& e : std::filesystem::directory_iterator(dir))
     EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
   EXPECT_THROW(ReadFileToString(dir + "/missing.txt"), Error);
+}
+
+TEST(Misc, ForEachDataLineSkipsBlankAndCommentLinesAndNumbersFromOne) {
+  const std::string dir = HDDNET_TEST_TMP_DIR "/misc";
+  std::filesystem::create_directories(dir);
+  const std::string path = dir + "/lines.txt";
+  WriteFileAtomic(path, "# header\n  a b  \n\n\t\n#c\nlast\r\n");
+  std::vector<std::pair<std::string, int>> seen;
+  ForEachDataLine(path, [&](const std::string& line, int n) { seen.emplace_back(line, n); });
+  const std::vector<std::pair<std::string, int>> want = {{"a b", 2}, {"last", 6}};
+  EXPECT_EQ(seen, want);
+  EXPECT_THROW(ForEachDataLine(dir + "/missing.txt", [](const std::string&, int) {}), Error);
 }
 
 }  // namespace
