@@ -113,6 +113,7 @@ StrechaCamera ReadStrechaCameraFile(const std::string& path) {
   HDDNET_CHECK(v.size() >= 24, "camera file ", path, ": expected K, distortion, "
                "R and C (24 numbers), got ", v.size());
   StrechaCamera camera;
+  camera.path = path;
   Eigen::Matrix3d Rcw;  // camera-to-world
   for (int r = 0; r < 3; ++r) {
     for (int c = 0; c < 3; ++c) {
@@ -132,19 +133,24 @@ StrechaCamera ReadStrechaCameraFile(const std::string& path) {
   return camera;
 }
 
-NamedPoses ReadStrechaCameras(const std::string& dir) {
+std::map<std::string, StrechaCamera> ReadStrechaCameraFolder(const std::string& dir) {
   namespace fs = std::filesystem;
   HDDNET_CHECK(fs::is_directory(dir), "ground-truth camera folder ", dir, " does not exist");
-  NamedPoses poses;
+  std::map<std::string, StrechaCamera> cameras;
   for (const auto& entry : fs::directory_iterator(dir)) {
     const std::string file = entry.path().filename().string();
     const std::string suffix = ".camera";
     if (file.size() <= suffix.size() || file.compare(file.size() - suffix.size(), suffix.size(), suffix))
       continue;
-    poses[file.substr(0, file.size() - suffix.size())] =
-        ReadStrechaCameraFile(entry.path().string()).pose;
+    cameras[file.substr(0, file.size() - suffix.size())] = ReadStrechaCameraFile(entry.path().string());
   }
-  HDDNET_CHECK(!poses.empty(), "no *.camera files in ", dir);
+  HDDNET_CHECK(!cameras.empty(), "no *.camera files in ", dir);
+  return cameras;
+}
+
+NamedPoses ReadStrechaCameras(const std::string& dir) {
+  NamedPoses poses;
+  for (const auto& [name, camera] : ReadStrechaCameraFolder(dir)) poses[name] = camera.pose;
   return poses;
 }
 

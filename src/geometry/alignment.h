@@ -60,11 +60,15 @@ NamedPoses ReadStrechaCameras(const std::string& dir);
 // One Strecha camera file with its intrinsics: K (pixel convention as the file gives it),
 // the image size and the pose. Throws Error naming the file on bad input.
 struct StrechaCamera {
+  std::string path;  // the file it was read from
   Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
-  int width = 0, height = 0;
+  int width = 0, height = 0;  // 0 when the file has no size line
   CameraPose pose;
 };
 StrechaCamera ReadStrechaCameraFile(const std::string& path);
+// Every <image name>.camera file of `dir`, by image name. Throws Error when the folder is
+// missing or holds none.
+std::map<std::string, StrechaCamera> ReadStrechaCameraFolder(const std::string& dir);
 // A COLMAP text model's images.txt (IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME, then a
 // line of points per image). Throws Error naming the file and line on bad input.
 NamedPoses ReadColmapImagesText(const std::string& images_txt);

@@ -24,36 +24,24 @@ ImageIntrinsics PinholeIntrinsics(const std::string& name, const Eigen::Matrix3d
 
 std::vector<ReferenceImage> ReadStrechaFolder(const std::string& dir) {
   std::vector<ReferenceImage> out;
-  const std::string suffix = ".camera";
-  for (const auto& entry : fs::directory_iterator(dir)) {
-    const std::string file = entry.path().filename().string();
-    if (file.size() <= suffix.size() || file.compare(file.size() - suffix.size(), suffix.size(), suffix))
-      continue;
-    const StrechaCamera c = ReadStrechaCameraFile(entry.path().string());
-    HDDNET_CHECK(c.width > 0 && c.height > 0, "camera file ", entry.path().string(),
+  for (const auto& [name, c] : ReadStrechaCameraFolder(dir)) {
+    HDDNET_CHECK(c.width > 0 && c.height > 0, "camera file ", c.path,
                  ": no image size (the last line must be 'W H')");
-    out.push_back({PinholeIntrinsics(file.substr(0, file.size() - suffix.size()), c.K,
-                                     c.width, c.height), c.pose});
+    out.push_back({PinholeIntrinsics(name, c.K, c.width, c.height), c.pose});
   }
-  HDDNET_CHECK(!out.empty(), "no *.camera files in ", dir);
   return out;
 }
 
 // Middlebury's `<count>` then `name k11..k33 r11..r33 t1 t2 t3` (P = K [R | t]).
 std::vector<ReferenceImage> ReadMiddleburyPar(const std::string& path, const std::string& image_path) {
-  std::istringstream in(ReadFileToString(path));
-  std::string line;
-  int line_number = 0, count = -1;
+  int count = -1;
   std::vector<ReferenceImage> out;
-  while (std::getline(in, line)) {
-    ++line_number;
-    line = Trim(line);
-    if (line.empty()) continue;
+  ForEachDataLine(path, [&](const std::string& line, int line_number) {
     std::istringstream ls(line);
     if (count < 0) {
       HDDNET_CHECK(static_cast<bool>(ls >> count) && count > 0, path, ":", line_number,
                    ": expected the camera count");
-      continue;
+      return;
     }
     std::string name;
     std::vector<double> v(21);
@@ -78,7 +66,7 @@ std::vector<ReferenceImage> ReadMiddleburyPar(const std::string& path, const std
     r.pose.R = R;
     r.pose.t = Eigen::Vector3d(v[18], v[19], v[20]);
     out.push_back(r);
-  }
+  });
   HDDNET_CHECK(count > 0 && static_cast<int>(out.size()) == count, path, ": announces ", count,
                " cameras but lists ", out.size());
   return out;
