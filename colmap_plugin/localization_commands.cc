@@ -94,16 +94,8 @@ int RunLocalizationSplit(int argc, char** argv) {
 int RunPointTriangulatorCommand(int argc, char** argv) {
   PointTriangulatorOptions o;
   // --Mapper.* options go to colmap point_triangulator verbatim (COLMAP checks them).
-  std::vector<char*> own_args = {argv[0]};
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a.rfind("--Mapper.", 0) == 0) {
-      o.extra_args.push_back(a);
-      if (a.find('=') == std::string::npos && i + 1 < argc) o.extra_args.push_back(argv[++i]);
-    } else {
-      own_args.push_back(argv[i]);
-    }
-  }
+  std::vector<char*> own_args;
+  SplitPassThroughOptions(argc, argv, "--Mapper.", {}, &o.extra_args, &own_args);
   OptionManager opts("point_triangulator");
   opts.AddRequired("database_path", &o.database_path,
                    "database with features, matches and two_view_geometries (only read)");

@@ -1,5 +1,6 @@
 #include "colmap_plugin/option_manager.h"
 
+#include <algorithm>
 #include <iostream>
 
 #include "util/misc.h"
@@ -11,6 +12,23 @@ namespace hddnet {
 OptionManager::OptionManager(const std::string& command)
     : command_(command), desc_("Options of 'hddnet_colmap " + command + "'") {
   desc_.add_options()("help,h", "print the options with their defaults");
+}
+
+void SplitPassThroughOptions(int argc, char** argv, const std::string& prefix,
+                             const std::vector<std::string>& keep,
+                             std::vector<std::string>* pass_through, std::vector<char*>* own) {
+  own->assign(argv, argv + 1);
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    const bool kept = std::any_of(keep.begin(), keep.end(),
+                                  [&](const std::string& k) { return a.rfind(k, 0) == 0; });
+    if (a.rfind(prefix, 0) == 0 && !kept) {
+      pass_through->push_back(a);
+      if (a.find('=') == std::string::npos && i + 1 < argc) pass_through->push_back(argv[++i]);
+    } else {
+      own->push_back(argv[i]);
+    }
+  }
 }
 
 void OptionManager::AddBool(const std::string& name, bool* value, const std::string& help) {

@@ -5,11 +5,19 @@
 #include <iomanip>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "features/extractor.h"
 #include "pairing/pairing.h"
 
 namespace hddnet {
+
+// Splits a command line: options starting with `prefix` (e.g. "--Mapper."), with their
+// values, go to *pass_through verbatim, for the COLMAP command behind ours to check; the
+// rest, argv[0] first, to *own. Options starting with one of `keep` stay in *own.
+void SplitPassThroughOptions(int argc, char** argv, const std::string& prefix,
+                             const std::vector<std::string>& keep,
+                             std::vector<std::string>* pass_through, std::vector<char*>* own);
 
 class OptionManager {
  public:

@@ -37,16 +37,9 @@ int RunMapperCommand(int argc, char** argv) {
   MapperOptions o;
   // Every --Mapper.* option but num_threads goes to colmap mapper verbatim (COLMAP checks
   // them); the rest is parsed here.
-  std::vector<char*> own_args = {argv[0]};
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a.rfind("--Mapper.", 0) == 0 && a.rfind("--Mapper.num_threads", 0) != 0) {
-      o.extra_args.push_back(a);
-      if (a.find('=') == std::string::npos && i + 1 < argc) o.extra_args.push_back(argv[++i]);
-    } else {
-      own_args.push_back(argv[i]);
-    }
-  }
+  std::vector<char*> own_args;
+  SplitPassThroughOptions(argc, argv, "--Mapper.", {"--Mapper.num_threads"}, &o.extra_args,
+                          &own_args);
   OptionManager opts("mapper");
   opts.AddRequired("database_path", &o.database_path, "COLMAP database with two_view_geometries");
   opts.AddRequired("image_path", &o.image_path, "root folder of the images");

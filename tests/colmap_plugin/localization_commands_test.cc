@@ -69,6 +69,13 @@ TEST(LocalizationCommands, GeneratedSceneQueriesAreLocalisedNearTheTruth) {
                       " --output_path " + Q(dir / "reference"));
   EXPECT_NE(r.code, 0);
   EXPECT_NE(r.out.find("already holds a model"), std::string::npos) << r.out;
+  // --Mapper.* options go to colmap point_triangulator verbatim: COLMAP rejects a bad one.
+  r = RunHddnetColmap("point_triangulator --database_path " + Q(db) + " --image_path " +
+                      Q(dir / "scene" / "images") + " --reference_path " + Q(split / "reference.nvm") +
+                      " --intrinsics_path " + Q(split / "database_intrinsics.txt") +
+                      " --output_path " + Q(dir / "reference_bad") + " --Mapper.no_such_option 1");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("no_such_option"), std::string::npos) << r.out;
 
   const std::string loc = "localizer --database_path " + Q(db) + " --reference_path " +
                           Q(dir / "reference") + " --query_list_path " +
