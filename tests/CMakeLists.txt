@@ -5,6 +5,7 @@ function(hddnet_add_test name)
   add_executable(${name} ${ARG_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
   target_compile_options(${name} PRIVATE ${HDDNET_WARNINGS})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)  # tests/testing/
   target_compile_definitions(${name} PRIVATE
     HDDNET_TEST_TMP_DIR="${CMAKE_BINARY_DIR}/test_tmp"
     HDDNET_COLMAP_EXE="$<TARGET_FILE:hddnet_colmap>"

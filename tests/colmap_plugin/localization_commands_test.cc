@@ -10,6 +10,7 @@
 #include "localization/reconstruction.h"
 #include "testing/run_command.h"
 #include "util/misc.h"
+#include "testing/colmap.h"
 
 namespace hddnet {
 namespace {
@@ -17,9 +18,7 @@ namespace {
 namespace fs = std::filesystem;
 using testing::RunHddnetColmap;
 
-bool HaveColmap() {
-  return std::string(COLMAP_EXECUTABLE).size() > 0 && fs::exists(COLMAP_EXECUTABLE);
-}
+using testing::HaveColmap;
 
 std::string Q(const fs::path& p) { return "'" + p.string() + "'"; }
 

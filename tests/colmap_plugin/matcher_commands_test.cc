@@ -10,6 +10,7 @@
 #include "database/database.h"
 #include "testing/run_command.h"
 #include "util/misc.h"
+#include "testing/colmap.h"
 
 namespace hddnet {
 namespace {
@@ -18,9 +19,7 @@ namespace fs = std::filesystem;
 
 using testing::RunHddnetColmap;
 
-bool HaveColmap() {
-  return std::string(COLMAP_EXECUTABLE).size() > 0 && fs::exists(COLMAP_EXECUTABLE);
-}
+using testing::HaveColmap;
 
 TEST(MatcherCommands, HelpListsOptionsWithDefaults) {
   const auto help = RunHddnetColmap("help");

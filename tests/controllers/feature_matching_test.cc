@@ -14,15 +14,14 @@
 #include "synth/scene.h"
 #include "testing/blob_model.h"
 #include "util/error.h"
+#include "testing/colmap.h"
 
 namespace hddnet {
 namespace {
 
 namespace fs = std::filesystem;
 
-bool HaveColmap() {
-  return std::string(COLMAP_EXECUTABLE).size() > 0 && fs::exists(COLMAP_EXECUTABLE);
-}
+using testing::HaveColmap;
 
 fs::path TestDir() {
   const fs::path d = fs::path(HDDNET_TEST_TMP_DIR) / "controllers_matching" /

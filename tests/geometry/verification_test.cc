@@ -11,15 +11,14 @@
 
 #include "database/database.h"
 #include "util/error.h"
+#include "testing/colmap.h"
 
 namespace hddnet {
 namespace {
 
 namespace fs = std::filesystem;
 
-bool HaveColmap() {
-  return std::string(COLMAP_EXECUTABLE).size() > 0 && fs::exists(COLMAP_EXECUTABLE);
-}
+using testing::HaveColmap;
 
 // Two calibrated views of random 3D points: 150 true correspondences and 50 random
 // outlier matches. COLMAP's verifier must keep (almost) all the true ones, drop the

@@ -9,7 +9,9 @@
 #include <random>
 
 #include "image/camera_models.h"
+#include "test_scene.h"
 #include "sfm/colmap_runner.h"
+#include "testing/colmap.h"
 #include "util/error.h"
 #include "util/misc.h"
 
@@ -18,36 +20,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// A fresh directory per test, under the build tree's test_tmp.
-std::string TestDir() {
-  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "localization_reconstruction" /
-                       (std::string(info->test_suite_name()) + "." + info->name());
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir.string();
-}
-
-std::string WriteText(const std::string& path, const std::string& text) {
-  fs::create_directories(fs::path(path).parent_path());
-  std::ofstream(path, std::ios::binary) << text;
-  return path;
-}
-
-// The message of the Error that `f` throws ("" when it throws none).
-template <typename F>
-std::string ErrorOf(F&& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
-
-bool HaveColmap() {
-  return std::string(COLMAP_EXECUTABLE).size() > 0 && fs::exists(COLMAP_EXECUTABLE);
-}
+std::string TestDir() { return test::TestDir("localization_reconstruction"); }
+using test::ErrorOf;
+using test::WriteText;
+using testing::HaveColmap;
 
 Eigen::Matrix3d RandomRotation(std::mt19937* rng) {
   std::normal_distribution<double> n;
