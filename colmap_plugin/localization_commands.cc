@@ -6,8 +6,6 @@
 #include <string>
 #include <vector>
 
-#include <unistd.h>
-
 #include "colmap_plugin/commands.h"
 #include "colmap_plugin/option_manager.h"
 #include "localization/benchmark_split.h"
@@ -25,17 +23,6 @@ namespace hddnet {
 namespace fs = std::filesystem;
 
 namespace {
-
-// A scratch folder for model conversions, removed at exit.
-struct ScratchFolder {
-  fs::path path;
-  explicit ScratchFolder(const std::string& what)
-      : path(fs::temp_directory_path() / ("hddnet_" + what + "_" + std::to_string(::getpid()))) {}
-  ~ScratchFolder() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-};
 
 int Fail(const std::exception& e) {
   std::cerr << "ERROR: " << e.what() << "\n";
@@ -80,7 +67,7 @@ int RunLocalizationSplit(int argc, char** argv) {
     ScratchFolder work("localization_split");
     const LocalizationSplit split = SplitCameras(
         ReadGroundTruthCameras(ColmapExecutable(colmap_exe), ground_truth, image_path,
-                               work.path.string()),
+                               work.path()),
         o);
     WriteLocalizationSplit(split, output_path);
     std::cout << split.references.size() << " reference images, " << split.queries.size()
@@ -184,7 +171,7 @@ int RunPairsFromCovisibility(int argc, char** argv) {
   try {
     ScratchFolder work("pairs_from_covisibility");
     const NamePairs pairs = CovisibilityNamePairs(
-        ReadColmapModel(ColmapExecutable(colmap_exe), model_path, work.path.string()), num_matched);
+        ReadColmapModel(ColmapExecutable(colmap_exe), model_path, work.path()), num_matched);
     WriteNamePairs(output_path, pairs);
     std::cout << pairs.size() << " pairs written to " << output_path << "\n";
     return 0;
@@ -219,7 +206,7 @@ int RunLocalizer(int argc, char** argv) {
     if (report_path.empty()) report_path = output_path + ".report.tsv";
     ScratchFolder work("localizer");
     const Reconstruction reference =
-        ReadColmapModel(ColmapExecutable(colmap_exe), reference_path, work.path.string());
+        ReadColmapModel(ColmapExecutable(colmap_exe), reference_path, work.path());
     std::vector<LocalizationQuery> queries;
     for (const ImageIntrinsics& i : ReadIntrinsicsList(query_list))
       queries.push_back({i.name, i.model_id, i.params});
@@ -275,7 +262,7 @@ int RunLocalizationEvaluator(int argc, char** argv) {
     if (!reference_path.empty()) {
       ScratchFolder work("localization_evaluator");
       scene_distance = MedianSceneDistance(
-          ReadColmapModel(ColmapExecutable(colmap_exe), reference_path, work.path.string()));
+          ReadColmapModel(ColmapExecutable(colmap_exe), reference_path, work.path()));
     }
     const LocalizationEvaluation e =
         EvaluateLocalization(estimated, truth, thresholds, scene_distance, SceneScaledThresholds());

@@ -6,7 +6,6 @@
 #include <string>
 #include <vector>
 
-#include <unistd.h>
 
 #include "colmap_plugin/commands.h"
 #include "colmap_plugin/option_manager.h"
@@ -82,9 +81,8 @@ int RunModelAnalyzerCommand(int argc, char** argv) {
   try {
     namespace fs = std::filesystem;
     const std::string exe = ColmapExecutable(colmap_exe);
-    const fs::path work = fs::temp_directory_path() /
-                          ("hddnet_model_analyzer_" + std::to_string(::getpid()));
-    fs::create_directories(work);
+    const ScratchFolder scratch("model_analyzer");
+    const fs::path work(scratch.path());
     const ModelStatistics s = AnalyzeModel(exe, path, (work / "model_analyzer.log").string());
     PrintStatistics(s);
     std::string json = "{\n  \"statistics\": " + ModelStatisticsToJson(s, 4);
@@ -100,7 +98,6 @@ int RunModelAnalyzerCommand(int argc, char** argv) {
       json += ",\n  \"pose_errors\": " + PoseErrorsToJson(e, 4);
     }
     json += "\n}\n";
-    fs::remove_all(work);
     if (!json_path.empty()) WriteFileAtomic(json_path, json);
     return 0;
   } catch (const std::exception& ex) {

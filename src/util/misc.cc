@@ -91,6 +91,18 @@ void ForEachDataLine(const std::string& path,
   }
 }
 
+ScratchFolder::ScratchFolder(const std::string& what)
+    : path_((std::filesystem::temp_directory_path() /
+             ("hddnet_" + what + "_" + std::to_string(::getpid())))
+                .string()) {
+  std::filesystem::create_directories(path_);
+}
+
+ScratchFolder::~ScratchFolder() {
+  std::error_code ec;  // never throw from a destructor; a leftover folder is harmless
+  std::filesystem::remove_all(path_, ec);
+}
+
 void WriteFileAtomic(const std::string& path, const std::string& content) {
   // A temporary name unique to this process and call: concurrent writers of the same
   // file (parallel test processes, two runs) never share a temporary.

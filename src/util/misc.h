@@ -28,6 +28,20 @@ void ForEachDataLine(const std::string& path,
 // half a file.
 void WriteFileAtomic(const std::string& path, const std::string& content);
 
+// A scratch folder, <temp>/hddnet_<what>_<pid>, created now and removed with everything in
+// it when the object goes (also when an error unwinds past it).
+class ScratchFolder {
+ public:
+  explicit ScratchFolder(const std::string& what);
+  ~ScratchFolder();
+  ScratchFolder(const ScratchFolder&) = delete;
+  ScratchFolder& operator=(const ScratchFolder&) = delete;
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
 // The value of option `name` ("--name value" or "--name=value") in a command line, or
 // `fallback` when absent (the last occurrence wins, as in Boost.Program_options). For
 // options that set other options' defaults, e.g. a preset, before the full parse.

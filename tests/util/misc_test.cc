@@ -60,5 +60,20 @@ TEST(Misc, ForEachDataLineSkipsBlankAndCommentLinesAndNumbersFromOne) {
   EXPECT_THROW(ForEachDataLine(dir + "/missing.txt", [](const std::string&, int) {}), Error);
 }
 
+TEST(Misc, ScratchFolderIsRemovedWithItsContentAlsoOnAnError) {
+  std::string path;
+  try {
+    const ScratchFolder scratch("misc_test");
+    path = scratch.path();
+    ASSERT_TRUE(std::filesystem::is_directory(path));
+    std::filesystem::create_directories(path + "/sub");
+    WriteFileAtomic(path + "/sub/f.txt", "x");
+    EXPECT_EQ(ReadFileToString(path + "/sub/f.txt"), "x");
+    throw Error("unwind");
+  } catch (const Error&) {
+  }
+  EXPECT_FALSE(std::filesystem::exists(path)) << path;
+}
+
 }  // namespace
 }  // namespace hddnet
