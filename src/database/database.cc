@@ -779,6 +779,16 @@ bool Database::ExistsKeypoints(image_t image_id) const {
   return ExistsRow("keypoints", "image_id", image_id);
 }
 
+size_t Database::NumKeypoints(image_t image_id) const {
+  Statement stmt(db_, path_, "SELECT rows FROM keypoints WHERE image_id = ?1");
+  stmt.BindInt64(1, image_id);
+  HDDNET_CHECK(stmt.Step(), "Database ", path_, ": image ", image_id, " has no keypoints");
+  const int64_t rows = stmt.Int64(0);
+  HDDNET_CHECK(rows >= 0, "Database ", path_, ": keypoints of image ", image_id, " have ", rows,
+               " rows");
+  return static_cast<size_t>(rows);
+}
+
 // --- Descriptors ---------------------------------------------------------------------
 
 void Database::WriteDescriptors(image_t image_id, const FeatureDescriptors& descriptors) {

@@ -165,6 +165,9 @@ class Database {
   void WriteKeypoints(image_t image_id, const FeatureKeypoints& keypoints);
   FeatureKeypoints ReadKeypoints(image_t image_id) const;
   bool ExistsKeypoints(image_t image_id) const;
+  // The image's keypoint count (the row's `rows`) without reading the blob; throws as
+  // ReadKeypoints does when the image has no keypoints row.
+  size_t NumKeypoints(image_t image_id) const;
 
   // Descriptors: written as float32 N x D. ReadDescriptorsFloat throws unless the blob
   // is float32 N x D and matches the image's hddnet_features row (type kDescriptorTypeFloat32,

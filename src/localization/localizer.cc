@@ -47,7 +47,7 @@ std::map<std::string, ReferenceEntry> CheckReferenceImages(
                  database.path());
     HDDNET_CHECK(database.ExistsKeypoints(record->image_id), "reference image '", p.second,
                  "' has no keypoints in the database ", database.path());
-    const size_t num_keypoints = database.ReadKeypoints(record->image_id).size();
+    const size_t num_keypoints = database.NumKeypoints(record->image_id);
     HDDNET_CHECK(num_keypoints == image->points2D.size(), "reference image '", p.second,
                  "' has ", image->points2D.size(), " 2D points in the reference model but ",
                  num_keypoints, " keypoints in the database ", database.path(),

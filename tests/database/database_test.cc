@@ -336,6 +336,8 @@ TEST(Database, KeypointsRoundTripAsFourFloatColumns) {
   EXPECT_THROW(db->WriteKeypoints(id, kps), Error);  // already there
   EXPECT_THROW(db->WriteKeypoints(999, kps), Error);  // no such image
   EXPECT_THROW(db->ReadKeypoints(999), Error);
+  EXPECT_EQ(db->NumKeypoints(id), 57u);
+  EXPECT_THROW(db->NumKeypoints(999), Error);
   ImageRecord image2;
   image2.name = "b.jpg";
   image2.camera_id = image.camera_id;
@@ -346,6 +348,7 @@ TEST(Database, KeypointsRoundTripAsFourFloatColumns) {
   EXPECT_FALSE(db->ExistsKeypoints(id2));
   db->WriteKeypoints(id2, {});
   EXPECT_TRUE(db->ReadKeypoints(id2).empty());
+  EXPECT_EQ(db->NumKeypoints(id2), 0u);
 }
 
 TEST(Database, ReadsTwoAndSixColumnKeypoints) {
@@ -376,6 +379,7 @@ TEST(Database, ReadsTwoAndSixColumnKeypoints) {
   EXPECT_EQ(k2[1].orientation, 0.0f);
   const auto k6 = db->ReadKeypoints(id6);
   ASSERT_EQ(k6.size(), 2u);
+  EXPECT_EQ(db->NumKeypoints(id6), 2u);
   EXPECT_EQ(k6[0].x, 5.5f);
   EXPECT_NEAR(k6[0].scale, 3.0f, 1e-5);
   EXPECT_NEAR(k6[0].orientation, 0.4f, 1e-5);
