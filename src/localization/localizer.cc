@@ -7,7 +7,6 @@
 #include <set>
 #include <sstream>
 #include <thread>
-#include <unordered_map>
 
 #include "database/database.h"
 #include "image/camera_models.h"
@@ -35,13 +34,15 @@ struct ReferenceEntry {
 // threads start), so that a model triangulated from another database is an error, not
 // correspondences to the wrong points.
 std::map<std::string, ReferenceEntry> CheckReferenceImages(
-    const Database& database, const Reconstruction& reference,
+    const Database& database, const std::map<std::string, const ModelImage*>& model_images,
     const std::vector<std::pair<std::string, std::string>>& pairs) {
   std::map<std::string, ReferenceEntry> out;
   for (const auto& p : pairs) {
     if (out.count(p.second)) continue;
-    const ModelImage* image = reference.FindImageWithName(p.second);
-    HDDNET_CHECK(image, "reference image '", p.second, "' is not in the reference model");
+    const auto it = model_images.find(p.second);
+    HDDNET_CHECK(it != model_images.end(), "reference image '", p.second,
+                 "' is not in the reference model");
+    const ModelImage* image = it->second;
     const auto record = database.ReadImageWithName(p.second);
     HDDNET_CHECK(record, "reference image '", p.second, "' is not in the database ",
                  database.path());
@@ -150,6 +151,8 @@ std::vector<QueryResult> LocalizeQueries(
   HDDNET_CHECK(!reference.points3D.empty(),
                "the reference model has no 3D points: triangulate it first "
                "(hddnet_colmap point_triangulator)");
+  std::map<std::string, const ModelImage*> model_images;  // by name, looked up per pair
+  for (const auto& [id, image] : reference.images) model_images[image.name] = &image;
   std::map<std::string, size_t> query_index;
   for (size_t i = 0; i < queries.size(); ++i) {
     HDDNET_CHECK(query_index.emplace(queries[i].name, i).second, "query '", queries[i].name,
@@ -157,7 +160,7 @@ std::vector<QueryResult> LocalizeQueries(
     HDDNET_CHECK(CameraModelSupportsProjection(queries[i].camera_model_id), "query '",
                  queries[i].name, "': camera model ", CameraModelIdToName(queries[i].camera_model_id),
                  " is not supported by the localiser");
-    HDDNET_CHECK(!reference.FindImageWithName(queries[i].name), "query '", queries[i].name,
+    HDDNET_CHECK(!model_images.count(queries[i].name), "query '", queries[i].name,
                  "' is also a reference image of the model");
   }
   // Reference names per query, in pair order, each once.
@@ -166,8 +169,8 @@ std::vector<QueryResult> LocalizeQueries(
   {
     std::set<std::pair<std::string, std::string>> seen;
     for (const auto& p : pairs) {
-      if (!query_index.count(p.first) && reference.FindImageWithName(p.first) &&
-          reference.FindImageWithName(p.second))
+      if (!query_index.count(p.first) && model_images.count(p.first) &&
+          model_images.count(p.second))
         continue;  // a reference-reference pair: triangulation's, not localisation's
       HDDNET_CHECK(query_index.count(p.first), "pair '", p.first, "' - '", p.second,
                    "': '", p.first, "' is not a query");
@@ -176,7 +179,7 @@ std::vector<QueryResult> LocalizeQueries(
   }
   std::unique_ptr<Database> database = Database::Open(database_path);
   const std::map<std::string, ReferenceEntry> references =
-      CheckReferenceImages(*database, reference, query_pairs);
+      CheckReferenceImages(*database, model_images, query_pairs);
   for (const auto& p : query_pairs)
     reference_names[query_index.at(p.first)].push_back(&references.find(p.second)->first);
 
