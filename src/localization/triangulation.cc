@@ -64,7 +64,7 @@ Reconstruction BuildEmptyReferenceModel(const Database& database,
                                         const std::vector<ImageIntrinsics>& other_cameras) {
   Reconstruction model;
   std::map<camera_t, std::string> camera_owner;  // the image that set each camera
-  auto add_camera = [&](const ImageIntrinsics& in) -> uint32_t {
+  auto add_camera = [&](const ImageIntrinsics& in) -> ImageRecord {
     const auto record = database.ReadImageWithName(in.name);
     HDDNET_CHECK(record, "image '", in.name, "' is not in the database ", database.path());
     const auto db_camera = database.ReadCamera(record->camera_id);
@@ -88,13 +88,14 @@ Reconstruction BuildEmptyReferenceModel(const Database& database,
                    "' share database camera ", c.camera_id,
                    " but have different intrinsics: extract them with one camera per image");
     }
-    return record->image_id;
+    return *record;
   };
   for (const ReferenceImage& r : references) {
+    const ImageRecord record = add_camera(r.intrinsics);
     ModelImage image;
-    image.image_id = add_camera(r.intrinsics);
+    image.image_id = record.image_id;
     image.name = r.intrinsics.name;
-    image.camera_id = database.ReadImage(image.image_id)->camera_id;
+    image.camera_id = record.camera_id;
     image.pose = r.pose;
     HDDNET_CHECK(model.images.emplace(image.image_id, image).second, "reference image '",
                  image.name, "' is listed twice");
