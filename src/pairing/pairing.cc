@@ -135,36 +135,44 @@ void NormalizeRows(FeatureDescriptors* m) {
 }
 }  // namespace
 
-VladCodebook TrainVladCodebook(const std::vector<const FeatureDescriptors*>& descriptors,
-                               const RetrievalOptions& options) {
-  options.Check();
-  int64_t total = 0;
-  Eigen::Index dim = -1;
-  for (const auto* d : descriptors) {
-    if (d->rows() == 0) continue;
-    HDDNET_CHECK(dim < 0 || d->cols() == dim, "retrieval: descriptor dimensions differ (", dim,
-                 " and ", d->cols(), ")");
-    dim = d->cols();
-    total += d->rows();
+namespace {
+// The codebook's training sample: every stride-th descriptor of the images' concatenation
+// (deterministic and spread over images), stride = max(1, total / max_training_descriptors).
+// Fed one image at a time, so the images need not all be in memory.
+class TrainingSample {
+ public:
+  TrainingSample(int64_t total, const RetrievalOptions& options)
+      : stride_(std::max<int64_t>(1, total / options.max_training_descriptors)) {
+    HDDNET_CHECK(total > 0, "retrieval: no descriptors to train the codebook");
   }
-  HDDNET_CHECK(total > 0, "retrieval: no descriptors to train the codebook");
-  // Every stride-th descriptor of the concatenation: deterministic and spread over images.
-  const int64_t stride = std::max<int64_t>(1, total / options.max_training_descriptors);
-  std::vector<const float*> rows;
-  int64_t k = 0;
-  for (const auto* d : descriptors)
-    for (Eigen::Index i = 0; i < d->rows(); ++i, ++k)
-      if (k % stride == 0) rows.push_back(d->row(i).data());
-  FeatureDescriptors sample(rows.size(), dim);
-  for (size_t i = 0; i < rows.size(); ++i)
-    sample.row(i) = Eigen::Map<const Eigen::RowVectorXf>(rows[i], dim);
+  void Add(const FeatureDescriptors& d) {
+    if (d.rows() == 0) return;
+    HDDNET_CHECK(dim_ < 0 || d.cols() == dim_, "retrieval: descriptor dimensions differ (", dim_,
+                 " and ", d.cols(), ")");
+    dim_ = d.cols();
+    for (Eigen::Index i = 0; i < d.rows(); ++i, ++k_)
+      if (k_ % stride_ == 0) values_.insert(values_.end(), d.row(i).data(), d.row(i).data() + dim_);
+  }
+  FeatureDescriptors Matrix() const {
+    return Eigen::Map<const FeatureDescriptors>(values_.data(), values_.size() / dim_, dim_);
+  }
+
+ private:
+  int64_t stride_, k_ = 0;
+  Eigen::Index dim_ = -1;
+  std::vector<float> values_;
+};
+
+// Plain k-means on the sample: centres are the means of their descriptors, so VLAD
+// residuals have zero mean per word (unit-length centres would add a component common to
+// every image).
+VladCodebook KMeansCodebook(const FeatureDescriptors& sample, const RetrievalOptions& options) {
+  const Eigen::Index dim = sample.cols();
   const int words = static_cast<int>(std::min<int64_t>(options.num_words, sample.rows()));
   // Initial centres: evenly spaced samples (the order mixes images).
   VladCodebook cb;
   cb.centers.resize(words, dim);
   for (int w = 0; w < words; ++w) cb.centers.row(w) = sample.row(int64_t(w) * sample.rows() / words);
-  // Plain k-means: centres are the means of their descriptors, so VLAD residuals have zero
-  // mean per word (unit-length centres would add a component common to every image).
   for (int it = 0; it < options.num_iterations; ++it) {
     const Eigen::VectorXi a = Assign(sample, cb.centers);
     FeatureDescriptors sums = FeatureDescriptors::Zero(words, dim);
@@ -177,6 +185,17 @@ VladCodebook TrainVladCodebook(const std::vector<const FeatureDescriptors*>& des
       if (counts(w) > 0) cb.centers.row(w) = sums.row(w) / static_cast<float>(counts(w));
   }
   return cb;
+}
+}  // namespace
+
+VladCodebook TrainVladCodebook(const std::vector<const FeatureDescriptors*>& descriptors,
+                               const RetrievalOptions& options) {
+  options.Check();
+  int64_t total = 0;
+  for (const auto* d : descriptors) total += d->rows();
+  TrainingSample sample(total, options);
+  for (const auto* d : descriptors) sample.Add(*d);
+  return KMeansCodebook(sample.Matrix(), options);
 }
 
 Eigen::VectorXf VladDescriptor(const FeatureDescriptors& d, const VladCodebook& cb) {
@@ -204,20 +223,23 @@ Eigen::MatrixXf ComputeGlobalDescriptors(const std::string& database_path,
   Eigen::MatrixXf global;
   if (ids.empty()) return global;
   auto db = Database::Open(database_path);
-  std::vector<FeatureDescriptors> all;
-  all.reserve(ids.size());
-  for (image_t id : ids) {
-    const auto image = db->ReadImage(id);
-    HDDNET_CHECK(image, database_path, ": no image with id ", id);
-    HDDNET_CHECK(db->ReadFeatureRecord(id) && db->ExistsDescriptors(id), database_path,
-                 ": image '", image->name, "' has no HDD-Net features");
-    all.push_back(db->ReadDescriptorsFloat(id));
+  // Two passes over the images, one image in memory at a time (a benchmark's thousands of
+  // images at 8000 descriptors would not fit): sample for the codebook, then describe.
+  int64_t total = 0;
+  const size_t num_codebook = std::min(ids.size(), num_codebook_images);
+  for (size_t i = 0; i < ids.size(); ++i) {
+    const auto image = db->ReadImage(ids[i]);
+    HDDNET_CHECK(image, database_path, ": no image with id ", ids[i]);
+    const auto record = db->ReadFeatureRecord(ids[i]);
+    HDDNET_CHECK(record && db->ExistsDescriptors(ids[i]), database_path, ": image '",
+                 image->name, "' has no HDD-Net features");
+    if (i < num_codebook) total += record->num_keypoints;  // = its descriptor rows
   }
-  std::vector<const FeatureDescriptors*> ptrs;
-  for (size_t i = 0; i < all.size() && i < num_codebook_images; ++i) ptrs.push_back(&all[i]);
-  const VladCodebook codebook = TrainVladCodebook(ptrs, retrieval);
-  for (size_t i = 0; i < all.size(); ++i) {
-    const Eigen::VectorXf v = VladDescriptor(all[i], codebook);
+  TrainingSample sample(total, retrieval);
+  for (size_t i = 0; i < num_codebook; ++i) sample.Add(db->ReadDescriptorsFloat(ids[i]));
+  const VladCodebook codebook = KMeansCodebook(sample.Matrix(), retrieval);
+  for (size_t i = 0; i < ids.size(); ++i) {
+    const Eigen::VectorXf v = VladDescriptor(db->ReadDescriptorsFloat(ids[i]), codebook);
     if (global.size() == 0) global.resize(ids.size(), v.size());
     global.row(i) = v.transpose();
   }

@@ -168,5 +168,60 @@ TEST(Pairing, RetrievalFindsImagesOfTheSamePlace) {
   EXPECT_THROW(RetrievalPairs(ids, global.topRows(3), 2), Error);
 }
 
+// The database path streams the images (two passes, one image in memory at a time): the
+// global descriptors must equal those of the in-memory codebook on the same images, with a
+// sample stride above 1 and with the codebook learnt on the first images only.
+TEST(Pairing, GlobalDescriptorsFromTheDatabaseEqualTheInMemoryOnes) {
+  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "pairing_global";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::mt19937 rng(5);
+  std::normal_distribution<float> n;
+  const int dim = 16;
+  std::vector<FeatureDescriptors> images;
+  std::vector<image_t> ids;
+  {
+    auto db = Database::Open((dir / "db.db").string());
+    Camera camera;
+    camera.model_id = kSimplePinhole;
+    camera.width = camera.height = 100;
+    camera.params = {100, 50, 50};
+    const camera_t c = db->WriteCamera(camera);
+    for (int k = 0; k < 5; ++k) {
+      FeatureDescriptors d(30 + 7 * k, dim);
+      for (Eigen::Index i = 0; i < d.rows(); ++i) {
+        for (int j = 0; j < dim; ++j) d(i, j) = n(rng);
+        d.row(i).normalize();
+      }
+      ImageRecord r;
+      r.name = "i" + std::to_string(k) + ".png";
+      r.camera_id = c;
+      const image_t id = db->WriteImage(r);
+      db->WriteKeypoints(id, FeatureKeypoints(d.rows()));
+      db->WriteDescriptors(id, d);
+      FeatureRecord rec;
+      rec.image_id = id;
+      rec.descriptor_dim = dim;
+      rec.num_keypoints = static_cast<int>(d.rows());
+      db->WriteFeatureRecord(rec);
+      images.push_back(d);
+      ids.push_back(id);
+    }
+  }
+  RetrievalOptions o;
+  o.num_words = 4;
+  o.max_training_descriptors = 40;  // stride 5 over all 220 descriptors, 3 over the first 3
+  for (const size_t num_codebook : {images.size(), size_t{3}}) {
+    std::vector<const FeatureDescriptors*> ptrs;
+    for (size_t i = 0; i < num_codebook; ++i) ptrs.push_back(&images[i]);
+    const VladCodebook cb = TrainVladCodebook(ptrs, o);
+    const Eigen::MatrixXf global =
+        ComputeGlobalDescriptors((dir / "db.db").string(), ids, o, num_codebook);
+    ASSERT_EQ(global.rows(), static_cast<Eigen::Index>(ids.size()));
+    for (size_t i = 0; i < images.size(); ++i)
+      EXPECT_EQ(global.row(i), VladDescriptor(images[i], cb).transpose()) << num_codebook << " " << i;
+  }
+}
+
 }  // namespace
 }  // namespace hddnet
