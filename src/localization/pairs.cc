@@ -30,27 +30,28 @@ NamePairs RetrievalNamePairs(const std::string& database_path,
   options.Check();
   HDDNET_CHECK(!reference_names.empty(), "retrieval needs reference images");
   std::map<image_t, std::string> name_of;
-  auto ids_of = [&](const std::vector<std::string>& names) {
+  std::vector<image_t> query_ids, reference_ids;
+  {
     const std::unique_ptr<Database> db = Database::Open(database_path);
-    std::vector<image_t> ids;
-    for (const std::string& n : names) {
-      const auto image = db->ReadImageWithName(n);
-      HDDNET_CHECK(image, "image '", n, "' is not in the database ", database_path);
-      ids.push_back(image->image_id);
-      name_of[image->image_id] = n;
+    for (auto [names, ids] : {std::make_pair(&query_names, &query_ids),
+                              std::make_pair(&reference_names, &reference_ids)}) {
+      for (const std::string& n : *names) {
+        const auto image = db->ReadImageWithName(n);
+        HDDNET_CHECK(image, "image '", n, "' is not in the database ", database_path);
+        ids->push_back(image->image_id);
+        name_of[image->image_id] = n;
+      }
     }
-    return ids;
-  };
-  const std::vector<image_t> query_ids = ids_of(query_names);
-  const std::vector<image_t> reference_ids = ids_of(reference_names);
-  // One codebook, learnt on the references, describes both sides.
+  }
+  // One codebook, learnt on the references, describes both sides: the references first,
+  // then the queries that are not references, each image once.
   std::vector<image_t> all = reference_ids;
+  std::map<image_t, Eigen::Index> row;
+  for (size_t i = 0; i < all.size(); ++i) row.emplace(all[i], static_cast<Eigen::Index>(i));
   for (image_t id : query_ids)
-    if (std::find(all.begin(), all.end(), id) == all.end()) all.push_back(id);
+    if (row.emplace(id, static_cast<Eigen::Index>(all.size())).second) all.push_back(id);
   const Eigen::MatrixXf global_all = ComputeGlobalDescriptors(database_path, all, options,
                                                               reference_ids.size());
-  std::map<image_t, Eigen::Index> row;
-  for (size_t i = 0; i < all.size(); ++i) row[all[i]] = static_cast<Eigen::Index>(i);
   auto rows = [&](const std::vector<image_t>& ids) {
     Eigen::MatrixXf m(ids.size(), global_all.cols());
     for (size_t i = 0; i < ids.size(); ++i) m.row(i) = global_all.row(row.at(ids[i]));
