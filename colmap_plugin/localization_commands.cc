@@ -1,7 +1,6 @@
 // hddnet_colmap localization_split / point_triangulator / pairs_from_retrieval /
 // pairs_from_covisibility / localizer / localization_evaluator: the visual-localisation
 // pipeline of the paper's Aachen Day-Night experiment (pipelines/localisation.sh runs them).
-#include <filesystem>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -20,7 +19,6 @@
 
 namespace hddnet {
 
-namespace fs = std::filesystem;
 
 namespace {
 
@@ -250,12 +248,7 @@ int RunLocalizationEvaluator(int argc, char** argv) {
   try {
     const std::vector<PoseThreshold> thresholds =
         thresholds_text.empty() ? BenchmarkThresholds() : ParseThresholds(thresholds_text, "--thresholds");
-    NamedPoses truth;
-    if (fs::is_regular_file(ground_truth_path) && !EndsWithCaseInsensitive(ground_truth_path, "images.txt")) {
-      for (const auto& [name, pose] : ReadPoseFile(ground_truth_path)) truth[name] = pose;
-    } else {
-      truth = ReadGroundTruthPoses(ground_truth_path);
-    }
+    const NamedPoses truth = ReadNamedPoses(ground_truth_path);
     NamedPoses estimated;
     for (const auto& [name, pose] : ReadPoseFile(poses_path)) estimated[name] = pose;
     double scene_distance = 0;

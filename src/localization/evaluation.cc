@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <sstream>
 
@@ -87,6 +88,14 @@ LocalizationEvaluation EvaluateLocalization(const NamedPoses& estimated,
   e.median_position_error = Median(positions);
   e.median_rotation_error_deg = Median(rotations);
   return e;
+}
+
+NamedPoses ReadNamedPoses(const std::string& path) {
+  if (!std::filesystem::is_regular_file(path) || EndsWithCaseInsensitive(path, "images.txt"))
+    return ReadGroundTruthPoses(path);
+  NamedPoses poses;
+  for (const auto& [name, pose] : ReadPoseFile(path)) poses[name] = pose;
+  return poses;
 }
 
 namespace {

@@ -55,6 +55,11 @@ LocalizationEvaluation EvaluateLocalization(const NamedPoses& estimated,
                                             double scene_distance,
                                             const std::vector<PoseThreshold>& scaled_thresholds);
 
+// Poses by image name from `path`: a pose file (`name qw qx qy qz tx ty tz`, the
+// localiser's output and the benchmark's format), or anything ReadGroundTruthPoses reads (a
+// COLMAP images.txt or text model folder, a folder of Strecha *.camera files).
+NamedPoses ReadNamedPoses(const std::string& path);
+
 // One JSON object with the summary and the per-query errors.
 std::string LocalizationEvaluationToJson(const LocalizationEvaluation& e, int indent = 2);
 

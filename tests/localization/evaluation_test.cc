@@ -316,5 +316,31 @@ TEST(MedianSceneDistanceTest, TinyHandMadeModel) {
   EXPECT_EQ(MedianSceneDistance(Reconstruction()), 0);
 }
 
+TEST(ReadNamedPosesTest, PoseFileOrColmapImagesText) {
+  const std::string dir = test::TestDir("localization_evaluation");
+  const CameraPose a = Pose(10, Eigen::Vector3d(0, 1, 0), Eigen::Vector3d(1, 2, 3));
+  WritePoseFile(dir + "/poses.txt", {{"a.jpg", a}});
+  const NamedPoses from_pose_file = ReadNamedPoses(dir + "/poses.txt");
+  ASSERT_EQ(from_pose_file.size(), 1u);
+  EXPECT_LT((from_pose_file.at("a.jpg").R - a.R).norm(), 1e-12);
+  EXPECT_LT((from_pose_file.at("a.jpg").t - a.t).norm(), 1e-12);
+  // The same pose as COLMAP's images.txt (and its folder): read by ReadGroundTruthPoses.
+  Reconstruction model;
+  model.cameras[1] = {1, 0, 640, 480, {500, 320, 240}};
+  ModelImage image;
+  image.image_id = 7;
+  image.name = "a.jpg";
+  image.camera_id = 1;
+  image.pose = a;
+  model.images[7] = image;
+  WriteColmapTextModel(model, dir + "/model");
+  for (const std::string& path : {dir + "/model", dir + "/model/images.txt"}) {
+    const NamedPoses p = ReadNamedPoses(path);
+    ASSERT_EQ(p.size(), 1u) << path;
+    EXPECT_LT((p.at("a.jpg").R - a.R).norm(), 1e-12) << path;
+  }
+  EXPECT_NE(ErrorOf([&] { ReadNamedPoses(dir + "/missing"); }).find("missing"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace hddnet
