@@ -1,6 +1,7 @@
-# pipelines: the ETH SfM benchmark driver is a script (eth_benchmark.sh) over the installed
-# commands; nothing to build for it.
-install(PROGRAMS eth_benchmark.sh DESTINATION ${CMAKE_INSTALL_DATADIR}/hddnet_colmap/pipelines)
+# pipelines: the ETH SfM benchmark and localisation drivers are scripts over the installed
+# commands (sharing common.sh); nothing to build for them.
+install(PROGRAMS eth_benchmark.sh localisation.sh DESTINATION ${CMAKE_INSTALL_DATADIR}/hddnet_colmap/pipelines)
+install(FILES common.sh DESTINATION ${CMAKE_INSTALL_DATADIR}/hddnet_colmap/pipelines)
 
 # The matching speed benchmark (bench/matching_bench.cc) is built here because
 # bench/CMakeLists.txt builds nothing (its benchmarks are scripts).

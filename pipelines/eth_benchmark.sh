@@ -48,16 +48,8 @@ command -v sqlite3 >/dev/null || { echo "ERROR: sqlite3 (Debian package sqlite3)
 mkdir -p "$OUT"
 OUT="$(cd "$OUT" && pwd)"
 
-now() { date +%s.%N; }
-elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
-# Runs a stage, its output to LOG; on failure prints the command and the log's end.
-stage() {
-  local log="$1"; shift
-  echo "\$ $*" >> "$log"
-  if ! "$@" >> "$log" 2>&1; then
-    echo "FAILED: $*" >&2; echo "log: $log" >&2; tail -n 20 "$log" >&2; return 1
-  fi
-}
+# shellcheck source=common.sh
+source "$(dirname "$0")/common.sh"
 field() { grep -m1 "^$2:" "$1" | sed "s/^$2: *//; s/px\$//; s/ .*//"; }
 
 ROWS=""; JSON_ENTRIES=""

@@ -75,18 +75,12 @@ mkdir -p "$OUT/$SCENE"
 OUT="$(cd "$OUT" && pwd)"
 W="$OUT/$SCENE"; LOG="$W/pipeline.log"; : > "$LOG"
 
-now() { date +%s.%N; }
-elapsed() { awk -v a="$1" -v b="$2" 'BEGIN { printf "%.1f", b - a }'; }
-stage() {
-  echo "\$ $*" >> "$LOG"
-  if ! "$@" >> "$LOG" 2>&1; then
-    echo "FAILED: $*" >&2; echo "log: $LOG" >&2; tail -n 20 "$LOG" >&2; return 1
-  fi
-}
+# shellcheck source=common.sh
+source "$(dirname "$0")/common.sh"
 
 # A multi-view dataset becomes a benchmark in Aachen's layout first.
 if [[ -n "$GTCAMS" ]]; then
-  stage "$HDD" localization_split --ground_truth_path "$GTCAMS" --image_path "$IMAGES" \
+  stage "$LOG" "$HDD" localization_split --ground_truth_path "$GTCAMS" --image_path "$IMAGES" \
     --output_path "$W/split" --query_every "$QEVERY"
   REF="$W/split/reference.nvm"; INTR="$W/split/database_intrinsics.txt"
   QUERIES="$W/split/queries_with_intrinsics.txt"; GT="$W/split/queries_ground_truth.txt"
@@ -94,9 +88,13 @@ fi
 INTR_ARGS=(); [[ -n "$INTR" ]] && INTR_ARGS=(--intrinsics_path "$INTR")
 # Reference names: the intrinsics list's, or the model's images.
 if [[ -n "$INTR" ]]; then awk '!/^#/ && NF {print $1}' "$INTR" > "$W/references.txt"
-else
-  "$COLMAP" model_converter --input_path "$REF" --output_path "$W" --output_type TXT >> "$LOG" 2>&1 || true
-  awk '!/^#/ {n++; if (n % 2 == 1 && NF) print $10}' "$W/images.txt" > "$W/references.txt"
+else  # a COLMAP model folder: its images.txt (a binary model converted first)
+  ref_txt="$REF"
+  if [[ ! -f "$REF/images.txt" ]]; then
+    ref_txt="$W/reference_txt"; mkdir -p "$ref_txt"
+    stage "$LOG" "$COLMAP" model_converter --input_path "$REF" --output_path "$ref_txt" --output_type TXT
+  fi
+  awk '!/^#/ {n++; if (n % 2 == 1 && NF) print $10}' "$ref_txt/images.txt" > "$W/references.txt"
 fi
 awk '!/^#/ && NF {print $1}' "$QUERIES" > "$W/queries.txt"
 cat "$W/references.txt" "$W/queries.txt" | sort -u > "$W/image_list.txt"
@@ -116,7 +114,7 @@ model_poses() {
 }
 evaluate() {  # poses, reference model, json
   if [[ -n "$GT" ]]; then
-    stage "$HDD" localization_evaluator --poses_path "$1" --ground_truth_path "$GT" \
+    stage "$LOG" "$HDD" localization_evaluator --poses_path "$1" --ground_truth_path "$GT" \
       --reference_path "$2" --output_json "$3"
   fi
 }
@@ -148,7 +146,7 @@ EOF
 }
 
 triangulate() {  # db model_dir
-  stage "$HDD" point_triangulator --database_path "$1" --image_path "$IMAGES" --reference_path "$REF" \
+  stage "$LOG" "$HDD" point_triangulator --database_path "$1" --image_path "$IMAGES" --reference_path "$REF" \
     "${INTR_ARGS[@]}" --output_path "$2"
   "$COLMAP" model_analyzer --path "$2" > "$2/analysis.log" 2>&1 || true
 }
@@ -161,27 +159,27 @@ if [[ " $METHODS " == *" hddnet "* ]]; then
     new_database "$HDB"
     label=""; [[ "$UNTRAINED" == 1 ]] && label=" (UNTRAINED)"
     t0=$(now)
-    stage "$HDD" feature_extractor --database_path "$HDB" --image_path "$IMAGES" \
+    stage "$LOG" "$HDD" feature_extractor --database_path "$HDB" --image_path "$IMAGES" \
       --image_list_path "$W/image_list.txt" --HDDNetExtraction.model_path "$MODEL" \
       --HDDNetExtraction.preset "$PRESET" --HDDNetExtraction.max_num_features "$MAXF" \
       --HDDNetExtraction.num_threads "$THREADS" --HDDNetExtraction.allow_untrained_model "$UNTRAINED"
     t1=$(now)
     if [[ -n "$PAIRS" ]]; then cp "$PAIRS" "$W/pairs.txt"
     else
-      stage "$HDD" pairs_from_retrieval --database_path "$HDB" --query_list_path "$W/references.txt" \
+      stage "$LOG" "$HDD" pairs_from_retrieval --database_path "$HDB" --query_list_path "$W/references.txt" \
         --reference_list_path "$W/references.txt" --output_path "$W/pairs_reference.txt" \
         --RetrievalMatching.num_neighbors "$NN"
-      stage "$HDD" pairs_from_retrieval --database_path "$HDB" --query_list_path "$W/queries.txt" \
+      stage "$LOG" "$HDD" pairs_from_retrieval --database_path "$HDB" --query_list_path "$W/queries.txt" \
         --reference_list_path "$W/references.txt" --output_path "$W/pairs_query.txt" \
         --RetrievalMatching.num_neighbors "$NN"
       cat "$W/pairs_reference.txt" "$W/pairs_query.txt" > "$W/pairs.txt"
     fi
-    stage "$HDD" matches_importer --database_path "$HDB" --match_list_path "$W/pairs.txt" \
+    stage "$LOG" "$HDD" matches_importer --database_path "$HDB" --match_list_path "$W/pairs.txt" \
       --HDDNetMatching.num_threads "$THREADS"
     t2=$(now)
     triangulate "$HDB" "$m/reference_model"
     t3=$(now)
-    stage "$HDD" localizer --database_path "$HDB" --reference_path "$m/reference_model" \
+    stage "$LOG" "$HDD" localizer --database_path "$HDB" --reference_path "$m/reference_model" \
       --query_list_path "$QUERIES" --pairs_path "$W/pairs.txt" --output_path "$m/poses.txt" \
       --Localizer.num_threads "$THREADS" --Localizer.max_error "$MAXERR"
     t4=$(now)
@@ -195,7 +193,7 @@ if [[ " $METHODS " == *" sift "* ]]; then
   m="$W/sift"; rm -rf "$m"; mkdir -p "$m"
   new_database "$SDB"
   t0=$(now)
-  stage "$COLMAP" feature_extractor --database_path "$SDB" --image_path "$IMAGES" \
+  stage "$LOG" "$COLMAP" feature_extractor --database_path "$SDB" --image_path "$IMAGES" \
     --image_list_path "$W/image_list.txt" --SiftExtraction.use_gpu 0 \
     --SiftExtraction.max_num_features "$MAXF" --SiftExtraction.num_threads "$THREADS"
   t1=$(now)
@@ -205,26 +203,26 @@ if [[ " $METHODS " == *" sift "* ]]; then
       awk '{ k = ($1 < $2) ? $1 " " $2 : $2 " " $1; if (!(k in s)) { s[k] = 1; print } }' > "$W/pairs.txt"
   fi
   # The queries' intrinsics are known: image_registrator must not estimate a focal length.
-  stage "$HDD" set_intrinsics --database_path "$SDB" --intrinsics_path "$QUERIES"
-  stage "$COLMAP" matches_importer --database_path "$SDB" --match_list_path "$W/pairs.txt" \
+  stage "$LOG" "$HDD" set_intrinsics --database_path "$SDB" --intrinsics_path "$QUERIES"
+  stage "$LOG" "$COLMAP" matches_importer --database_path "$SDB" --match_list_path "$W/pairs.txt" \
     --match_type pairs --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS"
   t2=$(now)
   triangulate "$SDB" "$m/reference_model"
   t3=$(now)
   mkdir -p "$m/final" "$m/final_txt"
-  stage "$COLMAP" image_registrator --database_path "$SDB" --input_path "$m/reference_model" \
+  stage "$LOG" "$COLMAP" image_registrator --database_path "$SDB" --input_path "$m/reference_model" \
     --output_path "$m/final" --Mapper.ba_refine_focal_length 0 \
     --Mapper.ba_refine_principal_point 0 --Mapper.ba_refine_extra_params 0 \
     --Mapper.abs_pose_max_error "$MAXERR" --Mapper.num_threads "$THREADS"
   t4=$(now)
-  stage "$COLMAP" model_converter --input_path "$m/final" --output_path "$m/final_txt" --output_type TXT
+  stage "$LOG" "$COLMAP" model_converter --input_path "$m/final" --output_path "$m/final_txt" --output_type TXT
   model_poses "$m/final_txt" "$m/poses.txt"
   evaluate "$m/poses.txt" "$m/reference_model" "$m/evaluation.json"
   add_row sift image_registrator "$(elapsed $t0 $t1)" "$(elapsed $t1 $t2)" "$(elapsed $t2 $t3)" \
     "$(elapsed $t3 $t4)" "$m/poses.txt" "$m/reference_model" "$m/evaluation.json" ok
   # The same database and model, localised natively: the localiser benchmark.
   t3=$(now)
-  stage "$HDD" localizer --database_path "$SDB" --reference_path "$m/reference_model" \
+  stage "$LOG" "$HDD" localizer --database_path "$SDB" --reference_path "$m/reference_model" \
     --query_list_path "$QUERIES" --pairs_path "$W/pairs.txt" --output_path "$m/poses_native.txt" \
     --Localizer.num_threads "$THREADS" --Localizer.max_error "$MAXERR" --Localizer.match_source verified
   t4=$(now)
