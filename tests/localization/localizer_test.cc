@@ -151,6 +151,16 @@ class SyntheticScene {
   void WriteMatches(int q, int r, const FeatureMatches& matches) {
     db_->WriteMatches(queries_[q].image_id, references_[r].image_id, matches);
   }
+  // Query q matched with every reference: the true matches, plus wrong ones when
+  // wrong_fraction > 0.
+  void MatchAllReferences(int q, double wrong_fraction) {
+    for (size_t r = 0; r < references_.size(); ++r) {
+      const int ri = static_cast<int>(r);
+      WriteMatches(q, ri, wrong_fraction > 0
+                              ? WithWrongMatches(q, ri, TrueMatches(q, ri), wrong_fraction)
+                              : TrueMatches(q, ri));
+    }
+  }
   void WriteInlierMatches(int q, int r, const FeatureMatches& inliers) {
     TwoViewGeometry g;
     g.config = kTwoViewCalibrated;
@@ -367,7 +377,7 @@ TEST(LocalizerTest, VerifiedMatchesComeFromTwoViewGeometryInliers) {
 TEST(LocalizerTest, VerifiedWithoutGeometryRowsGivesNoCorrespondencesAndFallback) {
   SyntheticScene scene(test::TestDir("localization_localizer"));
   const int q = scene.AddQuery("query/q0.jpg", QueryPose0());
-  for (int r = 0; r < 4; ++r) scene.WriteMatches(q, r, scene.TrueMatches(q, r));
+  scene.MatchAllReferences(q, 0);
   scene.Close();
   const QueryResult r = LocalizeQueries(scene.db_path(), scene.model(), {scene.Query(q)},
                                         scene.PairsWithAll(q), Options("verified"))[0];
@@ -396,7 +406,7 @@ class FallbackTest : public ::testing::Test {
     s.AddQuery("query/q0.jpg", QueryPose0());
     s.AddQuery("query/q1.jpg", QueryPose1());
     s.AddQuery("query/q2.jpg", QueryPose1());
-    for (int r = 0; r < 4; ++r) s.WriteMatches(0, r, s.WithWrongMatches(0, r, s.TrueMatches(0, r), 0.3));
+    s.MatchAllReferences(0, 0.3);
     FeatureMatches few;
     const ModelImage& ref2 = s.model().images.at(s.reference(2).image_id);
     for (const FeatureMatch& m : s.TrueMatches(1, 2))
@@ -493,8 +503,7 @@ TEST(LocalizerTest, TwoLocalisableQueriesOnTwoThreadsMatchOneThread) {
   scene.AddQuery("query/b.jpg", QueryPose1());
   std::vector<std::pair<std::string, std::string>> pairs;
   for (int q = 0; q < 2; ++q) {
-    for (int r = 0; r < 4; ++r)
-      scene.WriteMatches(q, r, scene.WithWrongMatches(q, r, scene.TrueMatches(q, r), 0.3));
+    scene.MatchAllReferences(q, 0.3);
     for (const auto& p : scene.PairsWithAll(q)) pairs.push_back(p);
   }
   scene.Close();
@@ -513,8 +522,7 @@ TEST(LocalizerTest, TwoLocalisableQueriesOnTwoThreadsMatchOneThread) {
 TEST(LocalizerTest, DuplicatePairsCountOnce) {
   SyntheticScene scene(test::TestDir("localization_localizer"));
   const int q = scene.AddQuery("query/q0.jpg", QueryPose0());
-  for (int r = 0; r < 4; ++r)
-    scene.WriteMatches(q, r, scene.WithWrongMatches(q, r, scene.TrueMatches(q, r), 0.3));
+  scene.MatchAllReferences(q, 0.3);
   scene.Close();
   const auto pairs = scene.PairsWithAll(q);
   auto doubled = pairs;
@@ -531,8 +539,7 @@ TEST(LocalizerTest, DuplicatePairsCountOnce) {
 TEST(LocalizerTest, ReferenceReferencePairsAreIgnored) {
   SyntheticScene scene(test::TestDir("localization_localizer"));
   const int q = scene.AddQuery("query/q0.jpg", QueryPose0());
-  for (int r = 0; r < 4; ++r)
-    scene.WriteMatches(q, r, scene.WithWrongMatches(q, r, scene.TrueMatches(q, r), 0.3));
+  scene.MatchAllReferences(q, 0.3);
   scene.Close();
   const auto pairs = scene.PairsWithAll(q);
   auto with_references = pairs;
@@ -603,7 +610,7 @@ TEST(LocalizerTest, ReadQueryPairsErrorsNameFileAndLine) {
 TEST(LocalizerTest, ModelWithoutPointsIsAnError) {
   SyntheticScene scene(test::TestDir("localization_localizer"));
   const int q = scene.AddQuery("query/q0.jpg", QueryPose0());
-  for (int r = 0; r < 4; ++r) scene.WriteMatches(q, r, scene.TrueMatches(q, r));
+  scene.MatchAllReferences(q, 0);
   scene.Close();
   Reconstruction empty = scene.model();
   empty.points3D.clear();
@@ -618,7 +625,7 @@ TEST(LocalizerTest, ModelWithoutPointsIsAnError) {
 TEST(LocalizerTest, ReferenceKeypointCountDifferentFromDatabaseIsAnError) {
   SyntheticScene scene(test::TestDir("localization_localizer"));
   const int q = scene.AddQuery("query/q0.jpg", QueryPose0());
-  for (int r = 0; r < 4; ++r) scene.WriteMatches(q, r, scene.TrueMatches(q, r));
+  scene.MatchAllReferences(q, 0);
   scene.Close();
   Reconstruction model = scene.model();
   ModelImage& ref1 = model.images.at(scene.reference(1).image_id);
@@ -634,7 +641,7 @@ TEST(LocalizerTest, ReferenceKeypointCountDifferentFromDatabaseIsAnError) {
 TEST(LocalizerTest, QueryOrReferenceMissingFromDatabaseIsAnError) {
   SyntheticScene scene(test::TestDir("localization_localizer"));
   const int q = scene.AddQuery("query/q0.jpg", QueryPose0());
-  for (int r = 0; r < 4; ++r) scene.WriteMatches(q, r, scene.TrueMatches(q, r));
+  scene.MatchAllReferences(q, 0);
   scene.Close();
   const LocalizationQuery ghost{"query/ghost.jpg", kPinhole, kParams};
   for (int threads : {1, 2}) {
