@@ -8,6 +8,7 @@
 #include "synthetic_sequence.h"
 #include "util/error.h"
 #include "util/misc.h"
+#include "testing/error_text.h"
 
 namespace hddnet {
 namespace {
@@ -15,16 +16,7 @@ namespace {
 namespace fs = std::filesystem;
 const std::string kTmp = HDDNET_TEST_TMP_DIR "/hpatches";
 
-// The Error's message, or "" when `f` does not throw one.
-template <typename F>
-std::string ErrorOf(F f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorText;
 
 std::string Fresh(const std::string& name) {
   const std::string dir = kTmp + "/" + name;
@@ -60,13 +52,13 @@ TEST(HPatches, MalformedHomographiesAreErrorsNamingTheFile) {
   for (const auto& [name, text] : cases) {
     const std::string path = dir + "/" + name;
     WriteFileAtomic(path, text);
-    const std::string msg = ErrorOf([&] { ReadHomographyFile(path); });
+    const std::string msg = ErrorText([&] { ReadHomographyFile(path); });
     EXPECT_NE(msg.find(path), std::string::npos) << name << ": '" << msg << "'";
   }
-  const std::string missing = ErrorOf([&] { ReadHomographyFile(dir + "/absent"); });
+  const std::string missing = ErrorText([&] { ReadHomographyFile(dir + "/absent"); });
   EXPECT_NE(missing.find(dir + "/absent"), std::string::npos) << missing;
   EXPECT_NE(missing.find("missing"), std::string::npos) << missing;
-  EXPECT_NE(ErrorOf([&] { ReadHomographyFile(dir + "/two_rows"); }).find("3x3"), std::string::npos);
+  EXPECT_NE(ErrorText([&] { ReadHomographyFile(dir + "/two_rows"); }).find("3x3"), std::string::npos);
 }
 
 TEST(HPatches, FindsImagesWithAnyExtension) {
@@ -79,8 +71,8 @@ TEST(HPatches, FindsImagesWithAnyExtension) {
   WriteFileAtomic(dir + "/4.txt", "not an image");
   EXPECT_EQ(FindSequenceImage(dir, 1), dir + "/1.pgm");
   EXPECT_EQ(FindSequenceImage(dir, 2), dir + "/2.PNG");
-  EXPECT_NE(ErrorOf([&] { FindSequenceImage(dir, 3); }).find("ambiguous"), std::string::npos);
-  const std::string msg = ErrorOf([&] { FindSequenceImage(dir, 4); });
+  EXPECT_NE(ErrorText([&] { FindSequenceImage(dir, 3); }).find("ambiguous"), std::string::npos);
+  const std::string msg = ErrorText([&] { FindSequenceImage(dir, 4); });
   EXPECT_NE(msg.find("image 4 is missing"), std::string::npos) << msg;
   EXPECT_NE(msg.find(dir), std::string::npos) << msg;
 }
@@ -131,29 +123,29 @@ TEST(HPatches, BrokenSequencesAreErrorsNamingTheFile) {
   EXPECT_NO_THROW(ReadHomographyDataset(root, options));
 
   WriteFileAtomic(root + "/v_a/H_1_3", "1 0 0\n0 1 0\n");
-  std::string msg = ErrorOf([&] { ReadHomographyDataset(root, options); });
+  std::string msg = ErrorText([&] { ReadHomographyDataset(root, options); });
   EXPECT_NE(msg.find(root + "/v_a/H_1_3"), std::string::npos) << msg;
 
   testing::WriteSequence(root + "/v_a", testing::RandomTexture(32, 32, 4), {H, H});
   fs::remove(root + "/v_a/H_1_2");
-  msg = ErrorOf([&] { ReadHomographyDataset(root, options); });
+  msg = ErrorText([&] { ReadHomographyDataset(root, options); });
   EXPECT_NE(msg.find(root + "/v_a/H_1_2"), std::string::npos) << msg;
 
   testing::WriteSequence(root + "/v_a", testing::RandomTexture(32, 32, 4), {H, H});
   fs::remove(root + "/v_a/3.png");
-  msg = ErrorOf([&] { ReadHomographyDataset(root, options); });
+  msg = ErrorText([&] { ReadHomographyDataset(root, options); });
   EXPECT_NE(msg.find("image 3 is missing"), std::string::npos) << msg;
   EXPECT_NE(msg.find(root + "/v_a"), std::string::npos) << msg;
 
   testing::WriteSequence(root + "/v_a", testing::RandomTexture(32, 32, 4), {H, H});
   WriteFileAtomic(root + "/v_a/2.png", "corrupt");
-  msg = ErrorOf([&] { ReadHomographyDataset(root, options); });
+  msg = ErrorText([&] { ReadHomographyDataset(root, options); });
   EXPECT_NE(msg.find(root + "/v_a/2.png"), std::string::npos) << msg;
 
-  EXPECT_NE(ErrorOf([&] { ReadHomographyDataset(root + "/nope", options); }).find(root + "/nope"),
+  EXPECT_NE(ErrorText([&] { ReadHomographyDataset(root + "/nope", options); }).find(root + "/nope"),
             std::string::npos);
   options.num_images = 1;
-  EXPECT_NE(ErrorOf([&] { options.Check(); }).find("num_images"), std::string::npos);
+  EXPECT_NE(ErrorText([&] { options.Check(); }).find("num_images"), std::string::npos);
 }
 
 }  // namespace

@@ -11,18 +11,12 @@
 
 #include "image/camera_models.h"
 #include "util/error.h"
+#include "testing/error_text.h"
 
 namespace hddnet {
 namespace {
 
-std::string ErrorText(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorText;
 
 Eigen::Matrix3d RandomRotation(std::mt19937& rng) {
   std::normal_distribution<double> normal;

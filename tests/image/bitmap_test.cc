@@ -13,6 +13,7 @@
 
 #include "util/error.h"
 #include "util/misc.h"
+#include "testing/error_text.h"
 
 namespace hddnet {
 namespace {
@@ -31,14 +32,7 @@ std::string Encode(const cv::Mat& image, const std::string& ext) {
   return std::string(buf.begin(), buf.end());
 }
 
-std::string ErrorText(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorText;
 
 // A colour test pattern with large features, so that JPEG keeps it recognisable.
 cv::Mat Pattern(int width, int height) {

@@ -7,6 +7,7 @@
 #include <functional>
 
 #include "util/error.h"
+#include "testing/error_text.h"
 
 namespace hddnet {
 namespace {
@@ -24,14 +25,7 @@ const Row kColmapTable[] = {
     {9, "RADIAL_FISHEYE", 5},         {10, "THIN_PRISM_FISHEYE", 12},
 };
 
-std::string ErrorText(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorText;
 
 TEST(CameraModels, IdsNamesAndParamCountsMatchColmap) {
   EXPECT_EQ(kNumCameraModels, 11);

@@ -8,6 +8,7 @@
 
 #include "util/error.h"
 #include "util/misc.h"
+#include "testing/error_text.h"
 
 namespace hddnet {
 namespace {
@@ -20,14 +21,7 @@ std::string TestDir(const std::string& name) {
   return dir;
 }
 
-std::string ErrorText(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorText;
 
 // Listing looks only at names, so the files need not be real images.
 std::string MakeTree(const std::string& name) {

@@ -19,7 +19,7 @@ namespace hddnet {
 namespace {
 
 namespace fs = std::filesystem;
-using test::ErrorOf;
+using test::ErrorText;
 
 Eigen::Matrix3d RandomRotation(std::mt19937* rng) {
   std::normal_distribution<double> n;
@@ -104,19 +104,19 @@ TEST(ReadGroundTruthCamerasTest, MiddleburyErrors) {
   std::string text = test::ReadText(d.par_path);
   // A count that disagrees with the lines.
   const std::string wrong_count = test::WriteText(dir + "/count_par.txt", "7" + text.substr(1));
-  std::string e = ErrorOf([&] { ReadGroundTruthCameras("", wrong_count, d.image_dir, dir + "/w"); });
+  std::string e = ErrorText([&] { ReadGroundTruthCameras("", wrong_count, d.image_dir, dir + "/w"); });
   EXPECT_NE(e.find(wrong_count), std::string::npos) << e;
   // An image that is not there: its size is unknown.
   fs::remove(fs::path(d.image_dir) / "templeR0004.png");  // the first camera line (line 2)
-  e = ErrorOf([&] { ReadGroundTruthCameras("", d.par_path, d.image_dir, dir + "/w"); });
+  e = ErrorText([&] { ReadGroundTruthCameras("", d.par_path, d.image_dir, dir + "/w"); });
   EXPECT_NE(e.find(d.par_path + ":2"), std::string::npos) << e;
   EXPECT_NE(e.find("templeR0004.png"), std::string::npos) << e;
   // A short line.
   const std::string short_line = test::WriteText(dir + "/short_par.txt", "1\nx.png 1 2 3\n");
-  e = ErrorOf([&] { ReadGroundTruthCameras("", short_line, d.image_dir, dir + "/w"); });
+  e = ErrorText([&] { ReadGroundTruthCameras("", short_line, d.image_dir, dir + "/w"); });
   EXPECT_NE(e.find(short_line + ":2"), std::string::npos) << e;
   // A path that does not exist.
-  e = ErrorOf([&] { ReadGroundTruthCameras("", dir + "/nothing", d.image_dir, dir + "/w"); });
+  e = ErrorText([&] { ReadGroundTruthCameras("", dir + "/nothing", d.image_dir, dir + "/w"); });
   EXPECT_NE(e.find(dir + "/nothing"), std::string::npos) << e;
 }
 
@@ -148,22 +148,22 @@ TEST(SplitCamerasTest, BadOptionsAndTooFewCameras) {
   LocalizationSplitOptions o;
   o.query_every = 1;
   o.query_offset = 0;
-  EXPECT_NE(ErrorOf([&] { SplitCameras(d.truth, o); }).find("query_every"), std::string::npos);
+  EXPECT_NE(ErrorText([&] { SplitCameras(d.truth, o); }).find("query_every"), std::string::npos);
   o.query_every = 3;
   o.query_offset = 3;
-  EXPECT_NE(ErrorOf([&] { SplitCameras(d.truth, o); }).find("query_offset"), std::string::npos);
+  EXPECT_NE(ErrorText([&] { SplitCameras(d.truth, o); }).find("query_offset"), std::string::npos);
   o.query_offset = -1;
-  EXPECT_NE(ErrorOf([&] { SplitCameras(d.truth, o); }).find("query_offset"), std::string::npos);
+  EXPECT_NE(ErrorText([&] { SplitCameras(d.truth, o); }).find("query_offset"), std::string::npos);
   // Two cameras, every third from offset 2: no query.
   o.query_offset = 2;
   const std::vector<ReferenceImage> two(d.truth.begin(), d.truth.begin() + 2);
-  EXPECT_NE(ErrorOf([&] { SplitCameras(two, o); }), "");
+  EXPECT_NE(ErrorText([&] { SplitCameras(two, o); }), "");
   // Three cameras: one query but only 2 references is fine; 2 cameras from offset 1 is not.
   const std::vector<ReferenceImage> three(d.truth.begin(), d.truth.begin() + 3);
   EXPECT_EQ(SplitCameras(three, o).references.size(), 2u);
   o.query_every = 2;
   o.query_offset = 1;
-  EXPECT_NE(ErrorOf([&] { SplitCameras(two, o); }), "");
+  EXPECT_NE(ErrorText([&] { SplitCameras(two, o); }), "");
 }
 
 TEST(WriteLocalizationSplitTest, FilesReadBackToTheSameCameras) {
@@ -271,12 +271,12 @@ TEST(ReadGroundTruthCamerasTest, StrechaErrors) {
                                  Eigen::Vector3d::Zero(), 10, 10);
   text = text.substr(0, text.rfind("10 10"));
   test::WriteText(no_size + "/a.jpg.camera", text);
-  std::string e = ErrorOf([&] { ReadGroundTruthCameras("", no_size, dir, dir + "/w"); });
+  std::string e = ErrorText([&] { ReadGroundTruthCameras("", no_size, dir, dir + "/w"); });
   EXPECT_NE(e.find("a.jpg.camera"), std::string::npos) << e;
   // A folder without camera files.
   fs::create_directories(dir + "/empty");
   test::WriteText(dir + "/empty/x.txt", "1\n");
-  e = ErrorOf([&] { ReadGroundTruthCameras("", dir + "/empty", dir, dir + "/w"); });
+  e = ErrorText([&] { ReadGroundTruthCameras("", dir + "/empty", dir, dir + "/w"); });
   EXPECT_NE(e.find(dir + "/empty"), std::string::npos) << e;
 }
 

@@ -12,7 +12,7 @@
 namespace hddnet {
 namespace {
 
-using test::ErrorOf;
+using test::ErrorText;
 
 // A pose with rotation R (world-to-camera) about an axis and centre c; an identity
 // rotation and t = -c keep the centre exact.
@@ -103,7 +103,7 @@ TEST(ThresholdsTest, ParseBadInputNamesWhat) {
   for (const std::string bad : {"", ";", "0.5", "0.5,2,3", "-1,2", "0,2", "1,0", "a,b", "0.5,2;1",
                                 "1;2", "0.5 2"}) {
     SCOPED_TRACE("'" + bad + "'");
-    const std::string e = ErrorOf([&] { ParseThresholds(bad, "--Evaluation.thresholds"); });
+    const std::string e = ErrorText([&] { ParseThresholds(bad, "--Evaluation.thresholds"); });
     EXPECT_NE(e.find("--Evaluation.thresholds"), std::string::npos) << e;
   }
 }
@@ -226,7 +226,7 @@ TEST(EvaluateLocalizationTest, NoSceneDistanceMeansNoScaledThresholds) {
 
 TEST(EvaluateLocalizationTest, EmptyGroundTruthIsAnError) {
   const NamedPoses estimated = {{"a", CameraPose()}};
-  EXPECT_NE(ErrorOf([&] { EvaluateLocalization(estimated, {}, BenchmarkThresholds(), 0, {}); }), "");
+  EXPECT_NE(ErrorText([&] { EvaluateLocalization(estimated, {}, BenchmarkThresholds(), 0, {}); }), "");
 }
 
 TEST(EvaluateLocalizationTest, JsonHasNullForInfiniteMedians) {
@@ -339,7 +339,7 @@ TEST(ReadNamedPosesTest, PoseFileOrColmapImagesText) {
     ASSERT_EQ(p.size(), 1u) << path;
     EXPECT_LT((p.at("a.jpg").R - a.R).norm(), 1e-12) << path;
   }
-  EXPECT_NE(ErrorOf([&] { ReadNamedPoses(dir + "/missing"); }).find("missing"), std::string::npos);
+  EXPECT_NE(ErrorText([&] { ReadNamedPoses(dir + "/missing"); }).find("missing"), std::string::npos);
 }
 
 }  // namespace

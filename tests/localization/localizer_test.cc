@@ -19,7 +19,7 @@ namespace hddnet {
 namespace {
 
 namespace fs = std::filesystem;
-using test::ErrorOf;
+using test::ErrorText;
 
 constexpr int kWidth = 640, kHeight = 480;
 const std::vector<double> kParams = {500, 500, 320, 240};  // PINHOLE fx fy cx cy
@@ -549,7 +549,7 @@ TEST(LocalizerTest, ReferenceReferencePairsAreIgnored) {
   const QueryResult base = LocalizeQueries(scene.db_path(), scene.model(), {scene.Query(q)}, pairs,
                                            Options())[0];
   std::vector<QueryResult> results;
-  const std::string e = ErrorOf([&] {
+  const std::string e = ErrorText([&] {
     results = LocalizeQueries(scene.db_path(), scene.model(), {scene.Query(q)}, with_references,
                               Options());
   });
@@ -588,23 +588,23 @@ TEST(LocalizerTest, ReadQueryPairsErrorsNameFileAndLine) {
 
   const std::string unknown = test::WriteText(
       dir + "/unknown.txt", "query/q0.jpg " + r0 + "\n# comment\nquery/q0.jpg db/nope.png\n");
-  std::string e = ErrorOf([&] { ReadQueryPairs(unknown, queries, scene.model()); });
+  std::string e = ErrorText([&] { ReadQueryPairs(unknown, queries, scene.model()); });
   EXPECT_NE(e.find(unknown), std::string::npos) << e;
   EXPECT_NE(e.find(":3"), std::string::npos) << e;
   EXPECT_NE(e.find("db/nope.png"), std::string::npos) << e;
 
   const std::string two_queries =
       test::WriteText(dir + "/two_queries.txt", "query/q0.jpg " + r0 + "\nquery/q0.jpg query/q1.jpg\n");
-  e = ErrorOf([&] { ReadQueryPairs(two_queries, queries, scene.model()); });
+  e = ErrorText([&] { ReadQueryPairs(two_queries, queries, scene.model()); });
   EXPECT_NE(e.find(two_queries), std::string::npos) << e;
   EXPECT_NE(e.find(":2"), std::string::npos) << e;
 
   const std::string one_name = test::WriteText(dir + "/one_name.txt", "query/q0.jpg\n");
-  e = ErrorOf([&] { ReadQueryPairs(one_name, queries, scene.model()); });
+  e = ErrorText([&] { ReadQueryPairs(one_name, queries, scene.model()); });
   EXPECT_NE(e.find(one_name), std::string::npos) << e;
   EXPECT_NE(e.find(":1"), std::string::npos) << e;
 
-  EXPECT_NE(ErrorOf([&] { ReadQueryPairs(dir + "/missing.txt", queries, scene.model()); }), "");
+  EXPECT_NE(ErrorText([&] { ReadQueryPairs(dir + "/missing.txt", queries, scene.model()); }), "");
 }
 
 TEST(LocalizerTest, ModelWithoutPointsIsAnError) {
@@ -616,7 +616,7 @@ TEST(LocalizerTest, ModelWithoutPointsIsAnError) {
   empty.points3D.clear();
   for (auto& [id, image] : empty.images)
     std::fill(image.point3D_ids.begin(), image.point3D_ids.end(), kInvalidPoint3DId);
-  const std::string e = ErrorOf([&] {
+  const std::string e = ErrorText([&] {
     LocalizeQueries(scene.db_path(), empty, {scene.Query(q)}, scene.PairsWithAll(q), Options());
   });
   EXPECT_NE(e.find("point_triangulator"), std::string::npos) << e;
@@ -631,7 +631,7 @@ TEST(LocalizerTest, ReferenceKeypointCountDifferentFromDatabaseIsAnError) {
   ModelImage& ref1 = model.images.at(scene.reference(1).image_id);
   ref1.points2D.emplace_back(1, 1);
   ref1.point3D_ids.push_back(kInvalidPoint3DId);
-  const std::string e = ErrorOf([&] {
+  const std::string e = ErrorText([&] {
     LocalizeQueries(scene.db_path(), model, {scene.Query(q)}, scene.PairsWithAll(q), Options());
   });
   EXPECT_NE(e.find(scene.reference(1).name), std::string::npos) << e;
@@ -647,12 +647,12 @@ TEST(LocalizerTest, QueryOrReferenceMissingFromDatabaseIsAnError) {
   for (int threads : {1, 2}) {
     SCOPED_TRACE(threads);
     // With pairs and without.
-    std::string e = ErrorOf([&] {
+    std::string e = ErrorText([&] {
       LocalizeQueries(scene.db_path(), scene.model(), {scene.Query(q), ghost},
                       {{"query/ghost.jpg", scene.reference(0).name}}, Options("auto", threads));
     });
     EXPECT_NE(e.find("query/ghost.jpg"), std::string::npos) << e;
-    e = ErrorOf([&] {
+    e = ErrorText([&] {
       LocalizeQueries(scene.db_path(), scene.model(), {ghost, scene.Query(q)}, scene.PairsWithAll(q),
                       Options("auto", threads));
     });
@@ -664,7 +664,7 @@ TEST(LocalizerTest, QueryOrReferenceMissingFromDatabaseIsAnError) {
   extra.image_id = 99;
   extra.name = "db/not_in_database.png";
   model.images[extra.image_id] = extra;
-  const std::string e = ErrorOf([&] {
+  const std::string e = ErrorText([&] {
     LocalizeQueries(scene.db_path(), model, {scene.Query(q)},
                     {{scene.query(q).name, "db/not_in_database.png"}}, Options());
   });
@@ -674,11 +674,11 @@ TEST(LocalizerTest, QueryOrReferenceMissingFromDatabaseIsAnError) {
 TEST(LocalizerTest, BadOptionsAreErrors) {
   LocalizerOptions o;
   o.match_source = "geometric";
-  EXPECT_NE(ErrorOf([&] { o.Check(); }).find("match_source"), std::string::npos);
+  EXPECT_NE(ErrorText([&] { o.Check(); }).find("match_source"), std::string::npos);
   o = LocalizerOptions();
   o.num_threads = 0;
-  EXPECT_NE(ErrorOf([&] { o.Check(); }).find("num_threads"), std::string::npos);
-  EXPECT_EQ(ErrorOf([] { LocalizerOptions().Check(); }), "");
+  EXPECT_NE(ErrorText([&] { o.Check(); }).find("num_threads"), std::string::npos);
+  EXPECT_EQ(ErrorText([] { LocalizerOptions().Check(); }), "");
 }
 
 }  // namespace

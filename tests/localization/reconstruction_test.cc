@@ -21,7 +21,7 @@ namespace {
 namespace fs = std::filesystem;
 
 std::string TestDir() { return test::TestDir("localization_reconstruction"); }
-using test::ErrorOf;
+using test::ErrorText;
 using test::WriteText;
 using testing::HaveColmap;
 
@@ -205,7 +205,7 @@ TEST(Nvm, MoreCamerasAnnouncedThanListedIsAnError) {
                                   "NVM_V3\n\n3\n"
                                   "a.jpg 1 1 0 0 0 0 0 0 0 0\n"
                                   "b.jpg 1 1 0 0 0 0 0 0 0 0\n");
-  std::string e = ErrorOf([&] { ReadNvmCameras(a); });
+  std::string e = ErrorText([&] { ReadNvmCameras(a); });
   EXPECT_NE(e.find(a + ":6:"), std::string::npos) << e;
   EXPECT_NE(e.find("2 of the 3"), std::string::npos) << e;
   // The point count (line 6) is taken for the third camera.
@@ -214,7 +214,7 @@ TEST(Nvm, MoreCamerasAnnouncedThanListedIsAnError) {
                                   "a.jpg 1 1 0 0 0 0 0 0 0 0\n"
                                   "b.jpg 1 1 0 0 0 0 0 0 0 0\n"
                                   "1\n1 2 3 255 0 0 1 0 5 1.5 2.5\n");
-  e = ErrorOf([&] { ReadNvmCameras(b); });
+  e = ErrorText([&] { ReadNvmCameras(b); });
   EXPECT_NE(e.find(b + ":6:"), std::string::npos) << e;
   // Zero cameras is a valid (empty) model.
   EXPECT_TRUE(ReadNvmCameras(WriteText(dir + "/c.nvm", "NVM_V3\n0\n0\n")).empty());
@@ -226,24 +226,24 @@ TEST(Nvm, MalformedFilesAreErrors) {
                                            "NVM_V3\n2\n"
                                            "a.jpg 1 1 0 0 0 0 0 0 0 0\n"
                                            "b.jpg 1 1 0 0x 0 0 0 0 0 0\n");
-  std::string e = ErrorOf([&] { ReadNvmCameras(bad_number); });
+  std::string e = ErrorText([&] { ReadNvmCameras(bad_number); });
   EXPECT_NE(e.find(bad_number + ":4:"), std::string::npos) << e;
   EXPECT_NE(e.find("'0x'"), std::string::npos) << e;
 
   const std::string few_fields = WriteText(dir + "/f.nvm", "NVM_V3\n1\na.jpg 1 1 0 0 0 0 0 0 0\n");
-  e = ErrorOf([&] { ReadNvmCameras(few_fields); });
+  e = ErrorText([&] { ReadNvmCameras(few_fields); });
   EXPECT_NE(e.find(few_fields + ":3:"), std::string::npos) << e;
 
   const std::string bad_count = WriteText(dir + "/c.nvm", "NVM_V3\n\nthree\n");
-  e = ErrorOf([&] { ReadNvmCameras(bad_count); });
+  e = ErrorText([&] { ReadNvmCameras(bad_count); });
   EXPECT_NE(e.find(bad_count + ":3:"), std::string::npos) << e;
 
   const std::string zero_q = WriteText(dir + "/z.nvm", "NVM_V3\n1\na.jpg 1 0 0 0 0 0 0 0 0 0\n");
-  e = ErrorOf([&] { ReadNvmCameras(zero_q); });
+  e = ErrorText([&] { ReadNvmCameras(zero_q); });
   EXPECT_NE(e.find(zero_q + ":3:"), std::string::npos) << e;
 
   const std::string header = WriteText(dir + "/h.nvm", "NVM_V2\n0\n");
-  e = ErrorOf([&] { ReadNvmCameras(header); });
+  e = ErrorText([&] { ReadNvmCameras(header); });
   EXPECT_NE(e.find(header + ":1:"), std::string::npos) << e;
 
   EXPECT_THROW(ReadNvmCameras(dir + "/missing.nvm"), Error);
@@ -296,19 +296,19 @@ TEST(IntrinsicsList, BadLinesAreErrors) {
                                       "# header\n"
                                       "a.jpg SIMPLE_RADIAL 10 10 1 5 5 0\n"
                                       "b.jpg SIMPLE_RADIAL 10 10 1 5 5\n");
-  std::string e = ErrorOf([&] { ReadIntrinsicsList(count); });
+  std::string e = ErrorText([&] { ReadIntrinsicsList(count); });
   EXPECT_NE(e.find(count + ":3:"), std::string::npos) << e;
   EXPECT_NE(e.find("expects 4"), std::string::npos) << e;
 
   const std::string model = WriteText(dir + "/model.txt", "a.jpg FISHEYE_THING 10 10 1 5 5\n");
-  e = ErrorOf([&] { ReadIntrinsicsList(model); });
+  e = ErrorText([&] { ReadIntrinsicsList(model); });
   EXPECT_NE(e.find(model + ":1:"), std::string::npos) << e;
   EXPECT_NE(e.find("FISHEYE_THING"), std::string::npos) << e;
 
   const std::string repeated = WriteText(dir + "/repeated.txt",
                                          "a.jpg SIMPLE_PINHOLE 10 10 1 5 5\n\n"
                                          "a.jpg SIMPLE_PINHOLE 10 10 2 5 5\n");
-  e = ErrorOf([&] { ReadIntrinsicsList(repeated); });
+  e = ErrorText([&] { ReadIntrinsicsList(repeated); });
   EXPECT_NE(e.find(repeated + ":3:"), std::string::npos) << e;
   EXPECT_NE(e.find("line 1"), std::string::npos) << e;
 
@@ -316,7 +316,7 @@ TEST(IntrinsicsList, BadLinesAreErrors) {
                           "a.jpg SIMPLE_PINHOLE 10.5 10 1 5 5\n", "a.jpg SIMPLE_PINHOLE 10 10 1 5 x\n",
                           "a.jpg SIMPLE_PINHOLE\n"}) {
     const std::string p = WriteText(dir + "/bad.txt", std::string("#\n") + bad);
-    e = ErrorOf([&] { ReadIntrinsicsList(p); });
+    e = ErrorText([&] { ReadIntrinsicsList(p); });
     EXPECT_NE(e.find(p + ":2:"), std::string::npos) << bad << " -> " << e;
   }
 }
@@ -376,7 +376,7 @@ TEST(PoseFile, BadLinesAreErrors) {
                           "b.jpg 1 0 nan 0 1 2 3\n", "a.jpg 1 0 0 0 1 2 3\n"}) {
     const std::string path =
         WriteText(dir + "/bad.txt", std::string("a.jpg 1 0 0 0 0 0 0\n\n") + bad);
-    const std::string e = ErrorOf([&] { ReadPoseFile(path); });
+    const std::string e = ErrorText([&] { ReadPoseFile(path); });
     EXPECT_NE(e.find(path + ":3:"), std::string::npos) << bad << " -> " << e;
   }
   CameraPose id;
@@ -492,7 +492,7 @@ TEST(ColmapTextModel, InconsistenciesAreErrors) {
     WriteText(d + "/cameras.txt", cameras);
     WriteText(d + "/images.txt", images);
     WriteText(d + "/points3D.txt", points);
-    return std::make_pair(d, ErrorOf([&] { ReadColmapTextModel(d); }));
+    return std::make_pair(d, ErrorText([&] { ReadColmapTextModel(d); }));
   };
   // Consistent: no error.
   EXPECT_EQ(read(cams, "# c\n1 1 0 0 0 0 0 0 1 a.jpg\n1 2 7\n", pts).second, "");
@@ -539,7 +539,7 @@ TEST(ColmapTextModel, InconsistenciesAreErrors) {
   // CheckConsistency directly, and WriteColmapTextModel's checks.
   Reconstruction r = SmallModel();
   r.images.at(3).point3D_ids[0] = 555;
-  std::string e = ErrorOf([&] { r.CheckConsistency("my model"); });
+  std::string e = ErrorText([&] { r.CheckConsistency("my model"); });
   EXPECT_NE(e.find("my model"), std::string::npos) << e;
   EXPECT_NE(e.find("555"), std::string::npos) << e;
   EXPECT_THROW(WriteColmapTextModel(r, dir + "/w"), Error);
@@ -551,7 +551,7 @@ TEST(ColmapTextModel, InconsistenciesAreErrors) {
   EXPECT_THROW(r.CheckConsistency("x"), Error);
   r = SmallModel();
   r.images.at(9).name = "with space.jpg";
-  e = ErrorOf([&] { WriteColmapTextModel(r, dir + "/w"); });
+  e = ErrorText([&] { WriteColmapTextModel(r, dir + "/w"); });
   EXPECT_NE(e.find("with space.jpg"), std::string::npos) << e;
   EXPECT_FALSE(fs::exists(dir + "/w/images.txt"));
 }
@@ -565,7 +565,7 @@ TEST(ColmapModel, ReadsATextFolderAndRefusesAnEmptyOne) {
   ExpectSameModel(SmallModel(), ReadColmapModel("/nonexistent/colmap", dir + "/text", dir + "/w"),
                   0);
   fs::create_directories(dir + "/empty");
-  const std::string e = ErrorOf([&] { ReadColmapModel("colmap", dir + "/empty", dir + "/w"); });
+  const std::string e = ErrorText([&] { ReadColmapModel("colmap", dir + "/empty", dir + "/w"); });
   EXPECT_NE(e.find(dir + "/empty"), std::string::npos) << e;
   EXPECT_NE(e.find("cameras.bin"), std::string::npos) << e;
   EXPECT_NE(e.find("cameras.txt"), std::string::npos) << e;

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "geometry/alignment.h"
+#include "testing/error_text.h"
 #include "util/error.h"
 
 namespace hddnet {
@@ -61,17 +62,7 @@ inline std::vector<std::string> SplitTabs(const std::string& line) {
   return fields;
 }
 
-// The message of the Error that `f` throws ("" when it throws none; a different exception
-// type propagates and fails the test).
-template <typename F>
-std::string ErrorOf(F&& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using ::hddnet::testing::ErrorText;
 
 inline double Deg(double rad) { return rad * 180.0 / M_PI; }
 inline double Rad(double deg) { return deg * M_PI / 180.0; }

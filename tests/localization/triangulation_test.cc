@@ -20,7 +20,7 @@ namespace hddnet {
 namespace {
 
 namespace fs = std::filesystem;
-using test::ErrorOf;
+using test::ErrorText;
 
 CameraPose SomePose(double angle_deg, const Eigen::Vector3d& t) {
   CameraPose p;
@@ -120,35 +120,35 @@ TEST_F(EmptyReferenceModelTest, DatabaseIdsAndIntrinsicsOverride) {
 
 TEST_F(EmptyReferenceModelTest, ImageMissingFromDatabase) {
   refs_.push_back({{"missing.jpg", kPinhole, 640, 480, {1, 1, 1, 1}}, CameraPose()});
-  std::string e = ErrorOf([&] { BuildEmptyReferenceModel(*db_, refs_, {}); });
+  std::string e = ErrorText([&] { BuildEmptyReferenceModel(*db_, refs_, {}); });
   EXPECT_NE(e.find("missing.jpg"), std::string::npos) << e;
   EXPECT_NE(e.find(db_->path()), std::string::npos) << e;
   refs_.pop_back();
   query_.name = "other_missing.jpg";
-  e = ErrorOf([&] { BuildEmptyReferenceModel(*db_, refs_, {query_}); });
+  e = ErrorText([&] { BuildEmptyReferenceModel(*db_, refs_, {query_}); });
   EXPECT_NE(e.find("other_missing.jpg"), std::string::npos) << e;
 }
 
 TEST_F(EmptyReferenceModelTest, SizeDifferentFromDatabaseCamera) {
   refs_[0].intrinsics.width = 641;
-  std::string e = ErrorOf([&] { BuildEmptyReferenceModel(*db_, refs_, {}); });
+  std::string e = ErrorText([&] { BuildEmptyReferenceModel(*db_, refs_, {}); });
   EXPECT_NE(e.find("a.jpg"), std::string::npos) << e;
   EXPECT_NE(e.find("641"), std::string::npos) << e;
   refs_[0].intrinsics.width = 640;
   query_.height = 480;
-  e = ErrorOf([&] { BuildEmptyReferenceModel(*db_, refs_, {query_}); });
+  e = ErrorText([&] { BuildEmptyReferenceModel(*db_, refs_, {query_}); });
   EXPECT_NE(e.find("q.jpg"), std::string::npos) << e;
 }
 
 TEST_F(EmptyReferenceModelTest, SharedDatabaseCameraWithDifferentIntrinsics) {
   refs_[2].intrinsics.params[0] = 701;  // c.jpg, sharing camera B with b.jpg
-  std::string e = ErrorOf([&] { BuildEmptyReferenceModel(*db_, refs_, {}); });
+  std::string e = ErrorText([&] { BuildEmptyReferenceModel(*db_, refs_, {}); });
   EXPECT_NE(e.find("b.jpg"), std::string::npos) << e;
   EXPECT_NE(e.find("c.jpg"), std::string::npos) << e;
   refs_[2].intrinsics.params[0] = 700;
   refs_[2].intrinsics.model_id = kRadial;
   refs_[2].intrinsics.params = {700, 400, 300, 0.01, 0};
-  e = ErrorOf([&] { BuildEmptyReferenceModel(*db_, refs_, {}); });
+  e = ErrorText([&] { BuildEmptyReferenceModel(*db_, refs_, {}); });
   EXPECT_NE(e.find("c.jpg"), std::string::npos) << e;
 }
 
@@ -193,16 +193,16 @@ TEST(ReadReferenceImagesTest, NvmImageMissingFromListNamesBothFiles) {
   WriteNvmCameras(dir + "/model.nvm", nvm);
   const std::string list =
       test::WriteText(dir + "/intrinsics.txt", "db/a.jpg PINHOLE 64 48 50 50 32 24\n");
-  std::string e = ErrorOf([&] { ReadReferenceImages("", dir + "/model.nvm", list, dir + "/w"); });
+  std::string e = ErrorText([&] { ReadReferenceImages("", dir + "/model.nvm", list, dir + "/w"); });
   EXPECT_NE(e.find("db/b.jpg"), std::string::npos) << e;
   EXPECT_NE(e.find(dir + "/model.nvm"), std::string::npos) << e;
   EXPECT_NE(e.find(list), std::string::npos) << e;
   // An NVM needs the list at all; a missing path and a file of another kind are errors.
-  e = ErrorOf([&] { ReadReferenceImages("", dir + "/model.nvm", "", dir + "/w"); });
+  e = ErrorText([&] { ReadReferenceImages("", dir + "/model.nvm", "", dir + "/w"); });
   EXPECT_NE(e.find(dir + "/model.nvm"), std::string::npos) << e;
-  e = ErrorOf([&] { ReadReferenceImages("", dir + "/none.nvm", list, dir + "/w"); });
+  e = ErrorText([&] { ReadReferenceImages("", dir + "/none.nvm", list, dir + "/w"); });
   EXPECT_NE(e.find(dir + "/none.nvm"), std::string::npos) << e;
-  e = ErrorOf([&] { ReadReferenceImages("", list, list, dir + "/w"); });
+  e = ErrorText([&] { ReadReferenceImages("", list, list, dir + "/w"); });
   EXPECT_NE(e.find(list), std::string::npos) << e;
 }
 
@@ -261,7 +261,7 @@ TEST(CovisibilityNamePairsTest, MostSharedPointsEachUnorderedPairOnce) {
   }
   EXPECT_EQ(unordered.size(), 5u);
   EXPECT_EQ(unordered.count({"B.jpg", "D.jpg"}), 0u);  // they share no point
-  EXPECT_NE(ErrorOf([&] { CovisibilityNamePairs(m, 0); }).find("num_matched"), std::string::npos);
+  EXPECT_NE(ErrorText([&] { CovisibilityNamePairs(m, 0); }).find("num_matched"), std::string::npos);
   EXPECT_TRUE(CovisibilityNamePairs(Reconstruction(), 3).empty());
 }
 
@@ -301,8 +301,8 @@ TEST(NamePairsFilesTest, ReadNameColumnAndWriteNamePairs) {
                                            "query/c.jpg\tPINHOLE 1 1 1 1 1 1\n");
   EXPECT_EQ(ReadNameColumn(list), std::vector<std::string>({"query/a.jpg", "query/b.jpg", "query/c.jpg"}));
   const std::string empty = test::WriteText(dir + "/empty.txt", "# nothing\n\n");
-  EXPECT_NE(ErrorOf([&] { ReadNameColumn(empty); }).find(empty), std::string::npos);
-  EXPECT_NE(ErrorOf([&] { ReadNameColumn(dir + "/missing.txt"); }).find(dir + "/missing.txt"),
+  EXPECT_NE(ErrorText([&] { ReadNameColumn(empty); }).find(empty), std::string::npos);
+  EXPECT_NE(ErrorText([&] { ReadNameColumn(dir + "/missing.txt"); }).find(dir + "/missing.txt"),
             std::string::npos);
 
   const std::string pairs_path = dir + "/pairs.txt";
@@ -408,13 +408,13 @@ TEST_F(RetrievalNamePairsTest, QueriesEqualToReferencesGiveEachUnorderedPairOnce
 }
 
 TEST_F(RetrievalNamePairsTest, MissingImageOrFeaturesAreErrors) {
-  std::string e = ErrorOf([&] { RetrievalNamePairs(db_path_, {"nope.jpg"}, references_, options_); });
+  std::string e = ErrorText([&] { RetrievalNamePairs(db_path_, {"nope.jpg"}, references_, options_); });
   EXPECT_NE(e.find("nope.jpg"), std::string::npos) << e;
-  e = ErrorOf([&] { RetrievalNamePairs(db_path_, queries_, {"r0.jpg", "nope2.jpg"}, options_); });
+  e = ErrorText([&] { RetrievalNamePairs(db_path_, queries_, {"r0.jpg", "nope2.jpg"}, options_); });
   EXPECT_NE(e.find("nope2.jpg"), std::string::npos) << e;
-  e = ErrorOf([&] { RetrievalNamePairs(db_path_, {"bare.jpg"}, references_, options_); });
+  e = ErrorText([&] { RetrievalNamePairs(db_path_, {"bare.jpg"}, references_, options_); });
   EXPECT_NE(e.find("bare.jpg"), std::string::npos) << e;
-  e = ErrorOf([&] { RetrievalNamePairs(db_path_, queries_, {}, options_); });
+  e = ErrorText([&] { RetrievalNamePairs(db_path_, queries_, {}, options_); });
   EXPECT_NE(e, "");
 }
 
