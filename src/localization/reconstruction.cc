@@ -20,13 +20,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// 17 significant digits: the shortest width that reads back every double exactly.
-std::string FormatDouble(double v) {
-  std::ostringstream os;
-  os << std::setprecision(17) << v;
-  return os.str();
-}
-
 // Whitespace-separated fields (spaces and tabs alike).
 std::vector<std::string> Fields(const std::string& line) {
   std::istringstream in(line);

@@ -107,7 +107,7 @@ void WriteIntrinsicsList(const std::string& path, const std::vector<ImageIntrins
 // Pose files: `name qw qx qy qz tx ty tz` per line (world-to-camera), in the given order.
 using PoseList = std::vector<std::pair<std::string, CameraPose>>;
 PoseList ReadPoseFile(const std::string& path);
-// Written atomically, 17 significant digits so that a read gives back the same pose.
+// Written atomically, each number in the shortest form that reads back exactly (FormatDouble).
 void WritePoseFile(const std::string& path, const PoseList& poses);
 
 // Quaternion (w, x, y, z) of a rotation matrix with w >= 0, and back (normalised first).

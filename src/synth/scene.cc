@@ -149,12 +149,6 @@ void AddBox(Scene* scene, const SceneOptions& options, const std::string& name, 
   AddQuad(scene, options, name + "_top", c - sx / 2 * ex - sz / 2 * ez + top, sx * ex, sz * ez);
 }
 
-std::string FormatDouble(double v) {
-  std::ostringstream os;
-  os << std::setprecision(17) << v;
-  return os.str();
-}
-
 }  // namespace
 
 void SceneOptions::Check() const {

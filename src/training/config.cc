@@ -152,6 +152,8 @@ void ConfigBinder::Emit(const std::string& key, const std::string& value) {
   written_.emplace_back(key, value);
 }
 
+// Not util's FormatDouble: this text is hashed into checkpoints (the pair-options key), so
+// its format must not change.
 static std::string FormatDouble(double v) {
   std::ostringstream os;
   os << std::setprecision(17) << v;

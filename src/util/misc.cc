@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cstdlib>
 #include <filesystem>
+#include <charconv>
 #include <fstream>
 #include <sstream>
 #include <atomic>
@@ -25,6 +26,12 @@ int ResolveNumThreads(int requested, int max_useful) {
   int n = requested;
   if (n <= 0) n = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   return std::max(1, std::min(n, max_useful));
+}
+
+std::string FormatDouble(double v) {
+  char buf[64];  // std::to_chars' shortest form: fixed or scientific, whichever is shorter
+  const auto r = std::to_chars(buf, buf + sizeof(buf), v);
+  return std::string(buf, r.ptr);
 }
 
 std::vector<std::string> Split(const std::string& s, char sep) {

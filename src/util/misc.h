@@ -18,6 +18,10 @@ std::vector<int> ParseIntList(const std::string& s, const std::string& what);
 // Worker threads for `requested` (-1 or 0 = all cores), at most max_useful (>= 1).
 int ResolveNumThreads(int requested, int max_useful = std::numeric_limits<int>::max());
 
+// The shortest decimal text that reads back as exactly `v` (at most 17 significant digits):
+// files we write round-trip without "1520.4000000000001".
+std::string FormatDouble(double v);
+
 // Reads a whole file (binary); throws Error naming the file.
 std::string ReadFileToString(const std::string& path);
 // Calls fn(line, line_number) for each line of a text file that is neither blank nor a

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <utility>
 #include <vector>
@@ -46,6 +48,15 @@ TEST(Misc, WriteFileAtomicReplacesContent) {
   for (const auto& e : std::filesystem::directory_iterator(dir))
     EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
   EXPECT_THROW(ReadFileToString(dir + "/missing.txt"), Error);
+}
+
+TEST(Misc, FormatDoubleIsTheShortestTextThatReadsBackExactly) {
+  EXPECT_EQ(FormatDouble(280), "280");
+  EXPECT_EQ(FormatDouble(1520.4), "1520.4");
+  EXPECT_EQ(FormatDouble(-0.25), "-0.25");
+  EXPECT_EQ(FormatDouble(1e-20), "1e-20");
+  for (const double v : {M_PI, 1.0 / 3, -7.28137e5, 0.1 + 0.2, 4.9e-324})
+    EXPECT_EQ(std::strtod(FormatDouble(v).c_str(), nullptr), v) << FormatDouble(v);
 }
 
 TEST(Misc, ForEachDataLineSkipsBlankAndCommentLinesAndNumbersFromOne) {
