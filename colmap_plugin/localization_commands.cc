@@ -13,7 +13,6 @@
 #include "localization/pairs.h"
 #include "database/database.h"
 #include "localization/triangulation.h"
-#include "sfm/colmap_runner.h"
 #include "util/error.h"
 #include "util/misc.h"
 
@@ -46,7 +45,7 @@ void AddPoseOptions(OptionManager* opts, AbsolutePoseOptions* p) {
 }  // namespace
 
 int RunLocalizationSplit(int argc, char** argv) {
-  std::string ground_truth, image_path, output_path, colmap_exe;
+  std::string ground_truth, image_path, output_path;
   LocalizationSplitOptions o;
   OptionManager opts("localization_split");
   opts.AddRequired("ground_truth_path", &ground_truth,
@@ -58,15 +57,10 @@ int RunLocalizationSplit(int argc, char** argv) {
                    "queries_ground_truth.txt");
   opts.Add("query_every", &o.query_every, "every k-th view (name order) is a query");
   opts.Add("query_offset", &o.query_offset, "index of the first query (0-based)");
-  opts.Add("colmap_executable", &colmap_exe, "colmap executable (binary models)");
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
   try {
-    ScratchFolder work("localization_split");
-    const LocalizationSplit split = SplitCameras(
-        ReadGroundTruthCameras(ColmapExecutable(colmap_exe), ground_truth, image_path,
-                               work.path()),
-        o);
+    const LocalizationSplit split = SplitCameras(ReadGroundTruthCameras(ground_truth, image_path), o);
     WriteLocalizationSplit(split, output_path);
     std::cout << split.references.size() << " reference images, " << split.queries.size()
               << " queries written to " << output_path << "\n";
@@ -157,19 +151,16 @@ int RunPairsFromRetrieval(int argc, char** argv) {
 }
 
 int RunPairsFromCovisibility(int argc, char** argv) {
-  std::string model_path, output_path, colmap_exe;
+  std::string model_path, output_path;
   int num_matched = 20;
   OptionManager opts("pairs_from_covisibility");
   opts.AddRequired("model_path", &model_path, "triangulated COLMAP model (text or binary)");
   opts.AddRequired("output_path", &output_path, "pair list 'name1 name2' per line");
   opts.Add("num_matched", &num_matched, "images sharing the most 3D points, per image");
-  opts.Add("colmap_executable", &colmap_exe, "colmap executable (binary models)");
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
   try {
-    ScratchFolder work("pairs_from_covisibility");
-    const NamePairs pairs = CovisibilityNamePairs(
-        ReadColmapModel(ColmapExecutable(colmap_exe), model_path, work.path()), num_matched);
+    const NamePairs pairs = CovisibilityNamePairs(ReadColmapModel(model_path), num_matched);
     WriteNamePairs(output_path, pairs);
     std::cout << pairs.size() << " pairs written to " << output_path << "\n";
     return 0;
@@ -179,8 +170,7 @@ int RunPairsFromCovisibility(int argc, char** argv) {
 }
 
 int RunLocalizer(int argc, char** argv) {
-  std::string database_path, reference_path, query_list, pairs_path, output_path, report_path,
-      colmap_exe;
+  std::string database_path, reference_path, query_list, pairs_path, output_path, report_path;
   LocalizerOptions o;
   OptionManager opts("localizer");
   opts.AddRequired("database_path", &database_path, "database with the queries' and references' "
@@ -196,15 +186,12 @@ int RunLocalizer(int argc, char** argv) {
            "matches used: auto (verified where verified, else raw), raw or verified");
   opts.Add("Localizer.num_threads", &o.num_threads, "threads over queries (-1: all cores)");
   AddPoseOptions(&opts, &o.pose);
-  opts.Add("colmap_executable", &colmap_exe, "colmap executable (binary models)");
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
   try {
     o.Check();
     if (report_path.empty()) report_path = output_path + ".report.tsv";
-    ScratchFolder work("localizer");
-    const Reconstruction reference =
-        ReadColmapModel(ColmapExecutable(colmap_exe), reference_path, work.path());
+    const Reconstruction reference = ReadColmapModel(reference_path);
     std::vector<LocalizationQuery> queries;
     for (const ImageIntrinsics& i : ReadIntrinsicsList(query_list))
       queries.push_back({i.name, i.model_id, i.params});
@@ -231,7 +218,7 @@ int RunLocalizer(int argc, char** argv) {
 }
 
 int RunLocalizationEvaluator(int argc, char** argv) {
-  std::string poses_path, ground_truth_path, reference_path, thresholds_text, json_path, colmap_exe;
+  std::string poses_path, ground_truth_path, reference_path, thresholds_text, json_path;
   OptionManager opts("localization_evaluator");
   opts.AddRequired("poses_path", &poses_path, "estimated poses 'name qw qx qy qz tx ty tz'");
   opts.AddRequired("ground_truth_path", &ground_truth_path,
@@ -242,7 +229,6 @@ int RunLocalizationEvaluator(int argc, char** argv) {
   opts.Add("thresholds", &thresholds_text,
            "position,degrees;... in ground-truth units (default: the paper's 0.5,2;1,5;5,10)");
   opts.Add("output_json", &json_path, "also write the evaluation as JSON");
-  opts.Add("colmap_executable", &colmap_exe, "colmap executable (binary models)");
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
   try {
@@ -252,11 +238,7 @@ int RunLocalizationEvaluator(int argc, char** argv) {
     NamedPoses estimated;
     for (const auto& [name, pose] : ReadPoseFile(poses_path)) estimated[name] = pose;
     double scene_distance = 0;
-    if (!reference_path.empty()) {
-      ScratchFolder work("localization_evaluator");
-      scene_distance = MedianSceneDistance(
-          ReadColmapModel(ColmapExecutable(colmap_exe), reference_path, work.path()));
-    }
+    if (!reference_path.empty()) scene_distance = MedianSceneDistance(ReadColmapModel(reference_path));
     const LocalizationEvaluation e =
         EvaluateLocalization(estimated, truth, thresholds, scene_distance, SceneScaledThresholds());
     std::cout << "Queries: " << e.num_queries << " (" << e.num_estimated << " with a pose)\n";

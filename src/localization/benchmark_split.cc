@@ -74,17 +74,15 @@ std::vector<ReferenceImage> ReadMiddleburyPar(const std::string& path, const std
 
 }  // namespace
 
-std::vector<ReferenceImage> ReadGroundTruthCameras(const std::string& colmap_executable,
-                                                   const std::string& ground_truth_path,
-                                                   const std::string& image_path,
-                                                   const std::string& work_path) {
+std::vector<ReferenceImage> ReadGroundTruthCameras(const std::string& ground_truth_path,
+                                                   const std::string& image_path) {
   HDDNET_CHECK(fs::exists(ground_truth_path), "ground truth ", ground_truth_path, " does not exist");
   std::vector<ReferenceImage> out;
   if (fs::is_regular_file(ground_truth_path)) {
     out = ReadMiddleburyPar(ground_truth_path, image_path);
   } else if (fs::exists(fs::path(ground_truth_path) / "cameras.txt") ||
              fs::exists(fs::path(ground_truth_path) / "cameras.bin")) {
-    out = ReadReferenceImages(colmap_executable, ground_truth_path, "", work_path);
+    out = ReadReferenceImages(ground_truth_path, "");
   } else {
     out = ReadStrechaFolder(ground_truth_path);
   }

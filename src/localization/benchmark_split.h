@@ -17,10 +17,8 @@ namespace hddnet {
 // the size read from the image in image_path), or a COLMAP model folder (text or binary).
 // K is taken as the file gives it (its pixel convention is not stated; a half-pixel
 // difference is far below the benchmark's thresholds).
-std::vector<ReferenceImage> ReadGroundTruthCameras(const std::string& colmap_executable,
-                                                   const std::string& ground_truth_path,
-                                                   const std::string& image_path,
-                                                   const std::string& work_path);
+std::vector<ReferenceImage> ReadGroundTruthCameras(const std::string& ground_truth_path,
+                                                   const std::string& image_path);
 
 struct LocalizationSplitOptions {
   int query_every = 3;   // views query_offset, query_offset + k, ... (name order) are queries

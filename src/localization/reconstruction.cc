@@ -2,6 +2,7 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <cstdlib>
 #include <filesystem>
 #include <iomanip>
@@ -362,8 +363,123 @@ void WriteColmapTextModel(const Reconstruction& reconstruction, const std::strin
   WriteFileAtomic((fs::path(dir) / "points3D.txt").string(), pts.str());
 }
 
-Reconstruction ReadColmapModel(const std::string& colmap_executable, const std::string& dir,
-                               const std::string& work_path) {
+namespace {
+
+// COLMAP's binary model files (src/base/reconstruction.cc, Read*Binary): little-endian
+// fixed-size fields, names NUL-terminated. Reads are bounds-checked, so a truncated or
+// corrupt file is an error naming it, never a read past the end or a huge allocation.
+class BinaryReader {
+ public:
+  explicit BinaryReader(const std::string& path) : path_(path), data_(ReadFileToString(path)) {}
+  template <typename T>
+  T Read() {
+    Need(sizeof(T));
+    T v;
+    std::memcpy(&v, data_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return v;
+  }
+  std::string ReadName() {
+    const size_t end = data_.find('\0', pos_);
+    HDDNET_CHECK(end != std::string::npos, path_, ": truncated at byte ", pos_, " (an image name)");
+    std::string name = data_.substr(pos_, end - pos_);
+    pos_ = end + 1;
+    return name;
+  }
+  // A count of records of at least min_record_bytes each: bounded by what is left.
+  uint64_t ReadCount(size_t min_record_bytes, const char* what) {
+    const uint64_t n = Read<uint64_t>();
+    HDDNET_CHECK(n <= (data_.size() - pos_) / min_record_bytes, path_, ": truncated or corrupt: ",
+                 n, " ", what, " announced at byte ", pos_ - 8, " but only ",
+                 data_.size() - pos_, " bytes follow");
+    return n;
+  }
+  void ExpectEnd() const {
+    HDDNET_CHECK(pos_ == data_.size(), path_, ": ", data_.size() - pos_,
+                 " bytes after the last record");
+  }
+  const std::string& path() const { return path_; }
+
+ private:
+  void Need(size_t n) const {
+    HDDNET_CHECK(data_.size() - pos_ >= n, path_, ": truncated at byte ", pos_);
+  }
+  std::string path_, data_;
+  size_t pos_ = 0;
+};
+
+Reconstruction ReadColmapBinaryModel(const fs::path& dir) {
+  Reconstruction model;
+  {
+    BinaryReader in((dir / "cameras.bin").string());
+    const uint64_t n = in.ReadCount(24, "cameras");
+    for (uint64_t i = 0; i < n; ++i) {
+      ModelCamera c;
+      c.camera_id = in.Read<uint32_t>();
+      c.model_id = in.Read<int32_t>();
+      HDDNET_CHECK(ExistsCameraModelWithId(c.model_id), in.path(), ": camera ", c.camera_id,
+                   " has unknown model id ", c.model_id);
+      c.width = in.Read<uint64_t>();
+      c.height = in.Read<uint64_t>();
+      c.params.resize(CameraModelNumParams(c.model_id));
+      for (double& p : c.params) p = in.Read<double>();
+      HDDNET_CHECK(model.cameras.emplace(c.camera_id, c).second, in.path(), ": camera id ",
+                   c.camera_id, " appears twice");
+    }
+    in.ExpectEnd();
+  }
+  {
+    BinaryReader in((dir / "images.bin").string());
+    const uint64_t n = in.ReadCount(73, "images");
+    for (uint64_t i = 0; i < n; ++i) {
+      ModelImage image;
+      image.image_id = in.Read<uint32_t>();
+      Eigen::Vector4d q;
+      for (int k = 0; k < 4; ++k) q(k) = in.Read<double>();
+      for (int k = 0; k < 3; ++k) image.pose.t(k) = in.Read<double>();
+      image.pose.R = QuaternionToRotation(q);
+      image.camera_id = in.Read<uint32_t>();
+      image.name = in.ReadName();
+      const uint64_t num_points = in.ReadCount(24, "2D points");
+      image.points2D.resize(num_points);
+      image.point3D_ids.resize(num_points);
+      for (uint64_t k = 0; k < num_points; ++k) {
+        image.points2D[k].x() = in.Read<double>();
+        image.points2D[k].y() = in.Read<double>();
+        image.point3D_ids[k] = in.Read<uint64_t>();  // max = none, as kInvalidPoint3DId
+      }
+      HDDNET_CHECK(model.images.emplace(image.image_id, std::move(image)).second, in.path(),
+                   ": image id appears twice");
+    }
+    in.ExpectEnd();
+  }
+  {
+    BinaryReader in((dir / "points3D.bin").string());
+    const uint64_t n = in.ReadCount(51, "points");
+    for (uint64_t i = 0; i < n; ++i) {
+      ModelPoint3D p;
+      p.point3D_id = in.Read<uint64_t>();
+      for (int k = 0; k < 3; ++k) p.xyz(k) = in.Read<double>();
+      for (int k = 0; k < 3; ++k) p.color[k] = in.Read<uint8_t>();
+      p.error = in.Read<double>();
+      const uint64_t track_length = in.ReadCount(8, "track elements");
+      p.track.resize(track_length);
+      for (auto& [image_id, point2D_idx] : p.track) {
+        image_id = in.Read<uint32_t>();
+        point2D_idx = in.Read<uint32_t>();
+      }
+      HDDNET_CHECK(model.points3D.emplace(p.point3D_id, std::move(p)).second, in.path(),
+                   ": point id appears twice");
+    }
+    in.ExpectEnd();
+  }
+  model.CheckConsistency(dir.string());
+  return model;
+}
+
+}  // namespace
+
+Reconstruction ReadColmapModel(const std::string& dir) {
   HDDNET_CHECK(fs::is_directory(dir), "model folder '", dir, "' does not exist");
   const fs::path d(dir);
   if (fs::exists(d / "cameras.txt") || fs::exists(d / "images.txt")) return ReadColmapTextModel(dir);
@@ -371,12 +487,7 @@ Reconstruction ReadColmapModel(const std::string& colmap_executable, const std::
                    fs::exists(d / "points3D.bin"),
                "model folder '", dir, "' holds neither a text model (cameras.txt, images.txt, "
                "points3D.txt) nor a binary one (cameras.bin, images.bin, points3D.bin)");
-  CreateFolder(work_path);
-  RunColmap(colmap_executable,
-            {"model_converter", "--input_path", dir, "--output_path", work_path, "--output_type",
-             "TXT"},
-            (fs::path(work_path) / "model_converter.log").string());
-  return ReadColmapTextModel(work_path);
+  return ReadColmapBinaryModel(d);
 }
 
 std::vector<NvmCamera> ReadNvmCameras(const std::string& path) {

@@ -70,10 +70,9 @@ Reconstruction ReadColmapTextModel(const std::string& dir);
 // Writes the three files into `dir` (created), each atomically, in COLMAP's layout with
 // its header comments; images without 2D points get the empty second line COLMAP expects.
 void WriteColmapTextModel(const Reconstruction& reconstruction, const std::string& dir);
-// A text or binary (cameras.bin, images.bin, points3D.bin) model folder; a binary one is
-// converted by `colmap model_converter --output_type TXT` into work_path first.
-Reconstruction ReadColmapModel(const std::string& colmap_executable, const std::string& dir,
-                               const std::string& work_path);
+// A text or binary (cameras.bin, images.bin, points3D.bin, COLMAP's layout read natively)
+// model folder. Checked with CheckConsistency; a truncated binary file is an error naming it.
+Reconstruction ReadColmapModel(const std::string& dir);
 
 // One camera of an NVM_V3 file: `name focal qw qx qy qz cx cy cz radial 0`, where q is the
 // world-to-camera rotation and c the camera centre, so t = -R c.

@@ -14,10 +14,8 @@ namespace hddnet {
 
 namespace fs = std::filesystem;
 
-std::vector<ReferenceImage> ReadReferenceImages(const std::string& colmap_executable,
-                                                const std::string& reference_path,
-                                                const std::string& intrinsics_path,
-                                                const std::string& work_path) {
+std::vector<ReferenceImage> ReadReferenceImages(const std::string& reference_path,
+                                                const std::string& intrinsics_path) {
   HDDNET_CHECK(fs::exists(reference_path), "reference model ", reference_path, " does not exist");
   std::map<std::string, ImageIntrinsics> intrinsics;
   if (!intrinsics_path.empty()) {
@@ -36,7 +34,7 @@ std::vector<ReferenceImage> ReadReferenceImages(const std::string& colmap_execut
       out.push_back({it->second, c.pose});
     }
   } else {
-    const Reconstruction model = ReadColmapModel(colmap_executable, reference_path, work_path);
+    const Reconstruction model = ReadColmapModel(reference_path);
     for (const auto& [id, image] : model.images) {
       ReferenceImage r;
       r.pose = image.pose;
@@ -135,8 +133,8 @@ PointTriangulatorResult TriangulateReferenceModel(const PointTriangulatorOptions
   const std::string exe = ColmapExecutable(options.colmap_executable);
   const fs::path out(options.output_path);
   fs::create_directories(out);
-  const std::vector<ReferenceImage> references = ReadReferenceImages(
-      exe, options.reference_path, options.intrinsics_path, (out / "reference_txt").string());
+  const std::vector<ReferenceImage> references =
+      ReadReferenceImages(options.reference_path, options.intrinsics_path);
   Reconstruction empty;
   {
     const std::unique_ptr<Database> database = Database::Open(options.database_path);

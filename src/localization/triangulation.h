@@ -27,10 +27,8 @@ struct ReferenceImage {
 // COLMAP camera) or a COLMAP model folder, text or binary (intrinsics from the model,
 // or from `intrinsics_path` where given). An NVM image missing from the intrinsics list is
 // an error naming both files. Sorted by name.
-std::vector<ReferenceImage> ReadReferenceImages(const std::string& colmap_executable,
-                                                const std::string& reference_path,
-                                                const std::string& intrinsics_path,
-                                                const std::string& work_path);
+std::vector<ReferenceImage> ReadReferenceImages(const std::string& reference_path,
+                                                const std::string& intrinsics_path);
 
 // The empty model point_triangulator starts from: one camera per database camera used,
 // with the given intrinsics (they override the database's, as COLMAP does with a model's

@@ -85,7 +85,7 @@ TEST(ReadGroundTruthCamerasTest, MiddleburyParFile) {
   const std::string dir = test::TestDir("localization_split");
   const MiddleburyData d = WriteMiddlebury(dir);
   const std::vector<ReferenceImage> cameras =
-      ReadGroundTruthCameras("", d.par_path, d.image_dir, dir + "/work");
+      ReadGroundTruthCameras(d.par_path, d.image_dir);
   ASSERT_EQ(cameras.size(), 6u);
   for (size_t i = 0; i < 6; ++i) {
     SCOPED_TRACE(d.truth[i].intrinsics.name);
@@ -104,19 +104,19 @@ TEST(ReadGroundTruthCamerasTest, MiddleburyErrors) {
   std::string text = test::ReadText(d.par_path);
   // A count that disagrees with the lines.
   const std::string wrong_count = test::WriteText(dir + "/count_par.txt", "7" + text.substr(1));
-  std::string e = ErrorText([&] { ReadGroundTruthCameras("", wrong_count, d.image_dir, dir + "/w"); });
+  std::string e = ErrorText([&] { ReadGroundTruthCameras(wrong_count, d.image_dir); });
   EXPECT_NE(e.find(wrong_count), std::string::npos) << e;
   // An image that is not there: its size is unknown.
   fs::remove(fs::path(d.image_dir) / "templeR0004.png");  // the first camera line (line 2)
-  e = ErrorText([&] { ReadGroundTruthCameras("", d.par_path, d.image_dir, dir + "/w"); });
+  e = ErrorText([&] { ReadGroundTruthCameras(d.par_path, d.image_dir); });
   EXPECT_NE(e.find(d.par_path + ":2"), std::string::npos) << e;
   EXPECT_NE(e.find("templeR0004.png"), std::string::npos) << e;
   // A short line.
   const std::string short_line = test::WriteText(dir + "/short_par.txt", "1\nx.png 1 2 3\n");
-  e = ErrorText([&] { ReadGroundTruthCameras("", short_line, d.image_dir, dir + "/w"); });
+  e = ErrorText([&] { ReadGroundTruthCameras(short_line, d.image_dir); });
   EXPECT_NE(e.find(short_line + ":2"), std::string::npos) << e;
   // A path that does not exist.
-  e = ErrorText([&] { ReadGroundTruthCameras("", dir + "/nothing", d.image_dir, dir + "/w"); });
+  e = ErrorText([&] { ReadGroundTruthCameras(dir + "/nothing", d.image_dir); });
   EXPECT_NE(e.find(dir + "/nothing"), std::string::npos) << e;
 }
 
@@ -209,8 +209,8 @@ TEST(WriteLocalizationSplitTest, FilesReadBackToTheSameCameras) {
     ExpectPoseNear(truth[i].second, q.pose, 1e-12);
   }
   // The reference model as the triangulation reads it: the same cameras.
-  const std::vector<ReferenceImage> back = ReadReferenceImages(
-      "", out + "/reference.nvm", out + "/database_intrinsics.txt", dir + "/work");
+  const std::vector<ReferenceImage> back =
+      ReadReferenceImages(out + "/reference.nvm", out + "/database_intrinsics.txt");
   ASSERT_EQ(back.size(), split.references.size());
   for (size_t i = 0; i < back.size(); ++i) {
     EXPECT_EQ(back[i].intrinsics.name, split.references[i].intrinsics.name);
@@ -244,7 +244,7 @@ TEST(ReadGroundTruthCamerasTest, StrechaCameraFolder) {
   test::WriteText(cams + "/0001.jpg.camera", StrechaFile(K1, R1, C1, 3072, 2048));
   test::WriteText(cams + "/0000.jpg.camera", StrechaFile(K0, R0, C0, 3072, 2048));
   test::WriteText(cams + "/README.txt", "not a camera\n");
-  const std::vector<ReferenceImage> cameras = ReadGroundTruthCameras("", cams, dir, dir + "/work");
+  const std::vector<ReferenceImage> cameras = ReadGroundTruthCameras(cams, dir);
   ASSERT_EQ(cameras.size(), 2u);
   const std::vector<Eigen::Matrix3d> Ks = {K0, K1}, Rs = {R0, R1};
   const std::vector<Eigen::Vector3d> Cs = {C0, C1};
@@ -271,12 +271,12 @@ TEST(ReadGroundTruthCamerasTest, StrechaErrors) {
                                  Eigen::Vector3d::Zero(), 10, 10);
   text = text.substr(0, text.rfind("10 10"));
   test::WriteText(no_size + "/a.jpg.camera", text);
-  std::string e = ErrorText([&] { ReadGroundTruthCameras("", no_size, dir, dir + "/w"); });
+  std::string e = ErrorText([&] { ReadGroundTruthCameras(no_size, dir); });
   EXPECT_NE(e.find("a.jpg.camera"), std::string::npos) << e;
   // A folder without camera files.
   fs::create_directories(dir + "/empty");
   test::WriteText(dir + "/empty/x.txt", "1\n");
-  e = ErrorText([&] { ReadGroundTruthCameras("", dir + "/empty", dir, dir + "/w"); });
+  e = ErrorText([&] { ReadGroundTruthCameras(dir + "/empty", dir); });
   EXPECT_NE(e.find(dir + "/empty"), std::string::npos) << e;
 }
 
@@ -296,7 +296,7 @@ TEST(ReadGroundTruthCamerasTest, ColmapTextModelFolder) {
   }
   WriteColmapTextModel(model, dir + "/model");
   const std::vector<ReferenceImage> cameras =
-      ReadGroundTruthCameras("", dir + "/model", dir, dir + "/work");
+      ReadGroundTruthCameras(dir + "/model", dir);
   ASSERT_EQ(cameras.size(), 2u);
   EXPECT_EQ(cameras[0].intrinsics.name, "a.png");
   EXPECT_EQ(cameras[1].intrinsics.name, "b.png");

@@ -562,17 +562,18 @@ TEST(ColmapTextModel, InconsistenciesAreErrors) {
 TEST(ColmapModel, ReadsATextFolderAndRefusesAnEmptyOne) {
   const std::string dir = TestDir();
   WriteColmapTextModel(SmallModel(), dir + "/text");
-  ExpectSameModel(SmallModel(), ReadColmapModel("/nonexistent/colmap", dir + "/text", dir + "/w"),
-                  0);
+  ExpectSameModel(SmallModel(), ReadColmapModel(dir + "/text"), 0);
   fs::create_directories(dir + "/empty");
-  const std::string e = ErrorText([&] { ReadColmapModel("colmap", dir + "/empty", dir + "/w"); });
+  const std::string e = ErrorText([&] { ReadColmapModel(dir + "/empty"); });
   EXPECT_NE(e.find(dir + "/empty"), std::string::npos) << e;
   EXPECT_NE(e.find("cameras.bin"), std::string::npos) << e;
   EXPECT_NE(e.find("cameras.txt"), std::string::npos) << e;
-  EXPECT_THROW(ReadColmapModel("colmap", dir + "/missing", dir + "/w"), Error);
+  EXPECT_THROW(ReadColmapModel(dir + "/missing"), Error);
 }
 
-TEST(ColmapModel, ReadsABinaryModelThroughModelConverter) {
+// A binary model as COLMAP itself writes it (model_converter --output_type BIN), read
+// natively; then the same files truncated or with trailing bytes.
+TEST(ColmapModel, ReadsABinaryModelWrittenByColmap) {
   if (!HaveColmap()) GTEST_SKIP() << "colmap not found (COLMAP_EXECUTABLE is empty or missing)";
   const std::string dir = TestDir();
   const Reconstruction model = SmallModel();
@@ -584,10 +585,27 @@ TEST(ColmapModel, ReadsABinaryModelThroughModelConverter) {
             dir + "/to_bin.log");
   ASSERT_TRUE(fs::exists(dir + "/bin/images.bin"));
   ASSERT_FALSE(fs::exists(dir + "/bin/images.txt"));
-  const Reconstruction back = ReadColmapModel(COLMAP_EXECUTABLE, dir + "/bin", dir + "/work");
-  EXPECT_TRUE(fs::exists(dir + "/work/images.txt"));
   // COLMAP normalises the quaternions it reads: poses agree to rounding, the rest exactly.
-  ExpectSameModel(model, back, 1e-14);
+  ExpectSameModel(model, ReadColmapModel(dir + "/bin"), 1e-14);
+
+  for (const std::string file : {"cameras.bin", "images.bin", "points3D.bin"}) {
+    const std::string bytes = ReadFileToString(dir + "/bin/" + file);
+    fs::remove_all(dir + "/bad");
+    fs::copy(dir + "/bin", dir + "/bad");
+    WriteFileAtomic(dir + "/bad/" + file, bytes.substr(0, bytes.size() - 5));
+    std::string e = ErrorText([&] { ReadColmapModel(dir + "/bad"); });
+    EXPECT_NE(e.find(dir + "/bad/" + file), std::string::npos) << e;
+    EXPECT_NE(e.find("truncated"), std::string::npos) << e;
+    WriteFileAtomic(dir + "/bad/" + file, bytes + "x");
+    e = ErrorText([&] { ReadColmapModel(dir + "/bad"); });
+    EXPECT_NE(e.find("bytes after the last record"), std::string::npos) << file << ": " << e;
+    // A count far beyond the file: refused before any allocation.
+    std::string huge = bytes;
+    huge.replace(0, 8, std::string("\xff\xff\xff\xff\xff\xff\x00\x00", 8));
+    WriteFileAtomic(dir + "/bad/" + file, huge);
+    e = ErrorText([&] { ReadColmapModel(dir + "/bad"); });
+    EXPECT_NE(e.find("announced"), std::string::npos) << file << ": " << e;
+  }
 }
 
 }  // namespace

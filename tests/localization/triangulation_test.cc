@@ -169,7 +169,7 @@ TEST(ReadReferenceImagesTest, NvmWithIntrinsicsList) {
                                            "db/z.jpg PINHOLE 1024 768 990 995 512 384\n"
                                            "db/unused.jpg PINHOLE 10 10 1 1 5 5\n");
   const std::vector<ReferenceImage> refs =
-      ReadReferenceImages("", dir + "/model.nvm", list, dir + "/work");
+      ReadReferenceImages(dir + "/model.nvm", list);
   ASSERT_EQ(refs.size(), 2u);  // the NVM's images only, sorted by name
   EXPECT_EQ(refs[0].intrinsics.name, "db/a.jpg");
   EXPECT_EQ(refs[0].intrinsics.model_id, kSimpleRadial);
@@ -193,16 +193,16 @@ TEST(ReadReferenceImagesTest, NvmImageMissingFromListNamesBothFiles) {
   WriteNvmCameras(dir + "/model.nvm", nvm);
   const std::string list =
       test::WriteText(dir + "/intrinsics.txt", "db/a.jpg PINHOLE 64 48 50 50 32 24\n");
-  std::string e = ErrorText([&] { ReadReferenceImages("", dir + "/model.nvm", list, dir + "/w"); });
+  std::string e = ErrorText([&] { ReadReferenceImages(dir + "/model.nvm", list); });
   EXPECT_NE(e.find("db/b.jpg"), std::string::npos) << e;
   EXPECT_NE(e.find(dir + "/model.nvm"), std::string::npos) << e;
   EXPECT_NE(e.find(list), std::string::npos) << e;
   // An NVM needs the list at all; a missing path and a file of another kind are errors.
-  e = ErrorText([&] { ReadReferenceImages("", dir + "/model.nvm", "", dir + "/w"); });
+  e = ErrorText([&] { ReadReferenceImages(dir + "/model.nvm", ""); });
   EXPECT_NE(e.find(dir + "/model.nvm"), std::string::npos) << e;
-  e = ErrorText([&] { ReadReferenceImages("", dir + "/none.nvm", list, dir + "/w"); });
+  e = ErrorText([&] { ReadReferenceImages(dir + "/none.nvm", list); });
   EXPECT_NE(e.find(dir + "/none.nvm"), std::string::npos) << e;
-  e = ErrorText([&] { ReadReferenceImages("", list, list, dir + "/w"); });
+  e = ErrorText([&] { ReadReferenceImages(list, list); });
   EXPECT_NE(e.find(list), std::string::npos) << e;
 }
 
