@@ -1,8 +1,7 @@
 #pragma once
 // The files of a localisation benchmark, read and written without COLMAP's headers:
-// COLMAP text models (cameras.txt, images.txt, points3D.txt; binary ones through
-// `colmap model_converter`), VisualSfM NVM reference models (Aachen's
-// aachen_cvpr2018_db.nvm), intrinsics lists (`name MODEL W H params...`, Aachen's
+// COLMAP models (text: cameras.txt, images.txt, points3D.txt; or binary: *.bin), VisualSfM
+// NVM reference models (Aachen's aachen_cvpr2018_db.nvm), intrinsics lists (`name MODEL W H params...`, Aachen's
 // database_intrinsics.txt and *_queries_with_intrinsics.txt) and pose files
 // (`name qw qx qy qz tx ty tz`, the benchmark's submission format).
 //
