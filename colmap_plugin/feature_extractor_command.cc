@@ -47,6 +47,8 @@ int RunFeatureExtractor(int argc, char** argv) {
   opts.Add("batch_size", &o.batch_size, "images per database transaction");
   opts.AddBool("overwrite", &o.overwrite,
                "re-extract images that already have features (of other settings or kinds)");
+  opts.AddBool("wait_for_lock", &o.wait_for_lock,
+               "another run writing the database: wait for it (1) or refuse (0)");
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
 

@@ -40,6 +40,8 @@ void AddMatchingOptions(OptionManager* opts, FeatureMatchingOptions* o) {
             "verification: minimum inliers of a verified pair");
   opts->AddBool("skip_geometric_verification", &o->skip_geometric_verification,
                 "only write raw matches (no colmap matches_importer)");
+  opts->AddBool("wait_for_lock", &o->wait_for_lock,
+                "another run writing the database: wait for it (1) or refuse (0)");
   opts->Add("colmap_executable", &v.colmap_executable,
             "colmap executable (default: $HDDNET_COLMAP_EXECUTABLE, else colmap on PATH)");
   opts->Add("verification_path", &v.work_path,

@@ -9,6 +9,7 @@
 #include <ostream>
 
 #include "database/database.h"
+#include "database/write_lock.h"
 #include "image/bitmap.h"
 #include "image/camera_models.h"
 #include "image/image_list.h"
@@ -123,6 +124,8 @@ class Extraction {
     extractor_ = FeatureExtractor::Create(o_.extraction);
     signature_ = "feature=" + extractor_->descriptor_type() + ";" +
                  o_.extraction.FeatureAffectingText();
+    lock_ = DatabaseWriteLock::Acquire(o_.database_path, "feature_extractor", o_.wait_for_lock,
+                                       log_, stop_);
     db_ = Database::Open(o_.database_path);
     if (o_.reader.existing_camera_id >= 0) {
       HDDNET_CHECK(db_->ExistsCamera(static_cast<camera_t>(o_.reader.existing_camera_id)),
@@ -366,6 +369,7 @@ class Extraction {
   const std::atomic<bool>* stop_;
   FeatureExtractionSummary summary_;
   std::unique_ptr<FeatureExtractor> extractor_;
+  std::unique_ptr<DatabaseWriteLock> lock_;  // outlives db_: declared first
   std::unique_ptr<Database> db_;
   std::string signature_;
   int model_id_ = 0;

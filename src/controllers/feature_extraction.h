@@ -39,6 +39,8 @@ struct FeatureExtractionOptions {
   bool overwrite = false;
   // Images per database transaction.
   int batch_size = 4;
+  // Another run writing the database (DatabaseWriteLock): wait for it, or refuse.
+  bool wait_for_lock = true;
   void Check() const;
 };
 

@@ -5,6 +5,7 @@
 #include <ostream>
 #include <unordered_map>
 
+#include "database/write_lock.h"
 #include "util/error.h"
 #include "util/timer.h"
 
@@ -66,6 +67,9 @@ FeatureMatchingSummary MatchImagePairs(const FeatureMatchingOptions& options,
   const std::vector<ImagePair> pairs =
       DeduplicatePairs(input_pairs, &s.num_self_pairs, &s.num_duplicate_pairs);
   s.num_pairs = static_cast<int>(pairs.size());
+  // Held through COLMAP's verification too: it writes this database for us.
+  const auto lock = DatabaseWriteLock::Acquire(options.database_path, "matcher",
+                                               options.wait_for_lock, log, stop);
   auto db = Database::Open(options.database_path);
 
   // Check every image before writing anything: HDD-Net descriptors of one dimension.

@@ -24,6 +24,8 @@ struct FeatureMatchingOptions {
   int block_size = 50;        // pairs per database transaction (and images per exhaustive block)
   int cache_size = 200;       // images whose descriptors are kept in memory
   bool skip_geometric_verification = false;
+  // Another run writing the database (DatabaseWriteLock): wait for it, or refuse.
+  bool wait_for_lock = true;
   VerificationOptions verification;
   void Check() const;  // throws Error naming the bad option
 };

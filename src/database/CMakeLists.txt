@@ -1,4 +1,5 @@
 add_library(hddnet_database STATIC
-  database.cc)
+  database.cc
+  write_lock.cc)
 target_compile_options(hddnet_database PRIVATE ${HDDNET_WARNINGS})
 target_link_libraries(hddnet_database PUBLIC hddnet_image hddnet_util Eigen3::Eigen PRIVATE SQLite::SQLite3)
