@@ -29,6 +29,8 @@ void AddMatchingOptions(OptionManager* opts, FeatureMatchingOptions* o) {
   opts->Add("HDDNetMatching.min_num_matches", &o->min_num_matches,
             "pairs with fewer matches get an empty matches row");
   opts->Add("HDDNetMatching.num_threads", &m.num_threads, "threads (-1: all cores)");
+  opts->Add("HDDNetMatching.verification_num_threads", &v.num_threads,
+            "threads of COLMAP's verifier (-1: all cores; 1 makes RANSAC repeatable)");
   opts->Add("HDDNetMatching.block_size", &o->block_size,
             "pairs per database transaction (and images per exhaustive block)");
   opts->Add("HDDNetMatching.max_error", &v.max_error, "verification: max epipolar error (px)");
