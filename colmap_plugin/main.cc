@@ -1,4 +1,5 @@
 // hddnet_colmap: COLMAP-style commands over the hddnet library.
+#include <csignal>
 #include <cstring>
 #include <functional>
 #include <iostream>
@@ -74,6 +75,10 @@ int PrintHelp() {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Past a file-size limit (ulimit -f) the kernel would kill us with SIGXFSZ in the middle
+  // of a write; ignored, the write fails with EFBIG, SQLite rolls the transaction back and
+  // the user gets an error naming the database.
+  std::signal(SIGXFSZ, SIG_IGN);
   if (argc < 2 || !std::strcmp(argv[1], "help") || !std::strcmp(argv[1], "-h") ||
       !std::strcmp(argv[1], "--help")) {
     return PrintHelp();

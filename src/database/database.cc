@@ -1,10 +1,13 @@
 #include "database/database.h"
 
 #include <sqlite3.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
+#include <sys/statvfs.h>
 
 #include <algorithm>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 
@@ -193,9 +196,39 @@ const std::vector<TableSpec>& TableSpecs() {
   return specs;
 }
 
+// The operating system's reason for an I/O failure, e.g. " (File too large)": "disk I/O
+// error" alone does not tell a full disk from a file-size limit or a vanished mount.
+// Other errors get none (the saved errno may be stale).
+// SQLite's saved errno is often overwritten by later calls, so the likely causes are
+// also looked up: a file-size limit (ulimit -f) and the free space of the file system.
+std::string SystemReason(sqlite3* db, const std::string& path) {
+  if (db == nullptr) return "";
+  const int code = sqlite3_errcode(db) & 0xff;
+  if (code != SQLITE_IOERR && code != SQLITE_FULL && code != SQLITE_CANTOPEN &&
+      code != SQLITE_READONLY)
+    return "";
+  std::vector<std::string> reasons;
+  const int sys = sqlite3_system_errno(db);
+  if (sys != 0) reasons.push_back(std::strerror(sys));
+  struct rlimit limit;
+  if (::getrlimit(RLIMIT_FSIZE, &limit) == 0 && limit.rlim_cur != RLIM_INFINITY)
+    reasons.push_back(Msg("a file-size limit of ", limit.rlim_cur, " bytes is set (ulimit -f)"));
+  struct statvfs fs;
+  const std::string folder = std::filesystem::path(path).parent_path().string();
+  if (::statvfs(folder.empty() ? "." : folder.c_str(), &fs) == 0) {
+    const uint64_t free_bytes = static_cast<uint64_t>(fs.f_bavail) * fs.f_frsize;
+    if (free_bytes < (uint64_t{64} << 20))
+      reasons.push_back(Msg("its file system has ", free_bytes, " bytes free"));
+    if (fs.f_flag & ST_RDONLY) reasons.push_back("its file system is mounted read-only");
+  }
+  std::string text;
+  for (const auto& r : reasons) text += (text.empty() ? " (" : "; ") + r;
+  return text.empty() ? "" : text + ")";
+}
+
 std::string SqliteMessage(sqlite3* db, const std::string& path, const std::string& what) {
   return Msg("Database ", path, ": SQLite error while ", what, ": ",
-             db ? sqlite3_errmsg(db) : "out of memory");
+             db ? sqlite3_errmsg(db) : "out of memory", SystemReason(db, path));
 }
 
 // A prepared statement bound to one connection; errors name the database path.
@@ -373,6 +406,8 @@ Database::~Database() {
 std::unique_ptr<Database> Database::Open(const std::string& path) {
   HDDNET_CHECK(!path.empty(), "Database path is empty");
   const bool exists = CheckExistingFile(path);
+  std::error_code ec;
+  const bool created = !std::filesystem::exists(path, ec);
 
   sqlite3* handle = nullptr;
   // Without SQLITE_OPEN_CREATE for existing files: nothing can be created by accident.
@@ -454,32 +489,45 @@ std::unique_ptr<Database> Database::Open(const std::string& path) {
     if (stmt.Step()) user_version = static_cast<int>(stmt.Int64(0));
   }
 
-  // COLMAP 3.8's pragmas, in its order (Database::Open).
-  database->Exec("PRAGMA synchronous=OFF");
-  database->Exec("PRAGMA journal_mode=WAL");
-  database->Exec("PRAGMA temp_store=MEMORY");
-  database->Exec("PRAGMA foreign_keys=ON");
-  database->Exec("PRAGMA auto_vacuum=1");
+  try {
+    database->InitializeSchema(alters, !had_colmap_tables && user_version == 0);
+  } catch (const Error&) {
+    // A database this call created and could not set up (e.g. a full disk) is removed:
+    // the user finds the folder as it was, not an empty file that looks like a database.
+    if (created) {
+      database.reset();
+      for (const char* suffix : {"", "-wal", "-shm", "-journal"})
+        std::filesystem::remove(path + suffix, ec);
+    }
+    throw;
+  }
+  return database;
+}
 
-  Transaction transaction(database.get());
+void Database::InitializeSchema(const std::vector<std::string>& alters, bool set_user_version) {
+  // COLMAP 3.8's pragmas, in its order (Database::Open).
+  Exec("PRAGMA synchronous=OFF");
+  Exec("PRAGMA journal_mode=WAL");
+  Exec("PRAGMA temp_store=MEMORY");
+  Exec("PRAGMA foreign_keys=ON");
+  Exec("PRAGMA auto_vacuum=1");
+
+  Transaction transaction(this);
   for (const char* sql : {kCreateCamerasSql, kCreateImagesSql, kCreateImagesIndexSql,
                           kCreateKeypointsSql, kCreateDescriptorsSql, kCreateMatchesSql,
                           kCreateTwoViewGeometriesSql, kCreateFeaturesSql}) {
-    database->Exec(sql);
+    Exec(sql);
   }
-  for (const std::string& sql : alters) database->Exec(sql);
-  if (!had_colmap_tables && user_version == 0) {
-    database->Exec(Msg("PRAGMA user_version=", kUserVersion));
-  }
+  for (const std::string& sql : alters) Exec(sql);
+  if (set_user_version) Exec(Msg("PRAGMA user_version=", kUserVersion));
   transaction.Commit();
-  return database;
 }
 
 void Database::Exec(const std::string& sql) const {
   char* err = nullptr;
   if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &err) != SQLITE_OK) {
     const std::string message = Msg("Database ", path_, ": SQLite error while running '", sql,
-                                    "': ", err ? err : sqlite3_errmsg(db_));
+                                    "': ", err ? err : sqlite3_errmsg(db_), SystemReason(db_, path_));
     sqlite3_free(err);
     throw Error(message);
   }
@@ -490,7 +538,11 @@ void Database::Exec(const std::string& sql) const {
 Database::Transaction::Transaction(Database* database)
     : database_(database), depth_(database->transaction_depth_) {
   HDDNET_CHECK(database_ != nullptr, "Transaction on a null database");
-  database_->Exec(depth_ == 0 ? std::string("BEGIN") : Msg("SAVEPOINT hddnet_sp", depth_));
+  // IMMEDIATE: take the write lock now (waiting up to the busy timeout). A deferred
+  // BEGIN that reads first fails at once with SQLITE_BUSY when another connection
+  // committed in between, which is the "database is locked" users see mid-run.
+  database_->Exec(depth_ == 0 ? std::string("BEGIN IMMEDIATE")
+                              : Msg("SAVEPOINT hddnet_sp", depth_));
   ++database_->transaction_depth_;
 }
 

@@ -214,6 +214,8 @@ class Database {
  private:
   Database(const std::string& path, sqlite3* db);
   void Exec(const std::string& sql) const;
+  // Open's writing part: COLMAP's pragmas, the tables, the column upgrades.
+  void InitializeSchema(const std::vector<std::string>& alters, bool set_user_version);
   size_t CountRows(const char* table) const;
   bool ExistsRow(const char* table, const char* key_column, int64_t key) const;
 

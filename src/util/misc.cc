@@ -78,6 +78,10 @@ std::vector<int> ParseIntList(const std::string& s, const std::string& what) {
 }
 
 std::string ReadFileToString(const std::string& path) {
+  // An ifstream opens a directory without complaint and reads it as empty.
+  std::error_code ec;
+  HDDNET_CHECK(!std::filesystem::is_directory(path, ec), "'", path,
+               "' is a directory, not a file");
   std::ifstream in(path, std::ios::binary);
   HDDNET_CHECK(in, "cannot open file '", path, "'");
   std::ostringstream os;
