@@ -1,11 +1,13 @@
 #include "sfm/colmap_runner.h"
 
 #include <fcntl.h>
-#include <spawn.h>
+#include <sys/prctl.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <csignal>
 #include <cstdlib>
 #include <cstring>
 #include <deque>
@@ -13,8 +15,6 @@
 #include <fstream>
 
 #include "util/error.h"
-
-extern char** environ;
 
 namespace hddnet {
 
@@ -34,6 +34,26 @@ std::string Quote(const std::string& s) {
     else out += c;
   }
   return out + "'";
+}
+// execvp's search, done in the parent: "" when not found or not executable.
+std::string FindExecutable(const std::string& name) {
+  auto executable = [](const std::string& p) {
+    struct stat st;
+    return ::stat(p.c_str(), &st) == 0 && S_ISREG(st.st_mode) && ::access(p.c_str(), X_OK) == 0;
+  };
+  if (name.find('/') != std::string::npos) return executable(name) ? name : "";
+  const char* path = std::getenv("PATH");
+  std::string dirs = path ? path : "/usr/local/bin:/usr/bin:/bin";
+  size_t start = 0;
+  while (start <= dirs.size()) {
+    size_t end = dirs.find(':', start);
+    if (end == std::string::npos) end = dirs.size();
+    const std::string dir = end > start ? dirs.substr(start, end - start) : ".";
+    const std::string candidate = dir + "/" + name;
+    if (executable(candidate)) return candidate;
+    start = end + 1;
+  }
+  return "";
 }
 }  // namespace
 
@@ -57,29 +77,44 @@ int RunProcess(const std::string& executable, const std::vector<std::string>& ar
     HDDNET_CHECK(log.good(), "cannot write the log file ", log_path);
     log << "$ " << FormatCommandLine(executable, args) << "\n";
   }
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log_path.c_str(),
-                                   O_WRONLY | O_CREAT | O_APPEND, 0644);
-  posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
-  posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
+  // Everything the child needs is prepared before fork(): between fork and exec a
+  // multi-threaded parent's child may only make async-signal-safe calls.
+  const std::string program = FindExecutable(executable);
+  HDDNET_CHECK(!program.empty(), "cannot start ", FormatCommandLine(executable, args),
+               ": not found (on PATH: ", std::getenv("PATH") ? std::getenv("PATH") : "", ")");
+  const int out_fd = ::open(log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+  HDDNET_CHECK(out_fd >= 0, "cannot write the log file ", log_path, ": ", std::strerror(errno));
+  const int in_fd = ::open("/dev/null", O_RDONLY | O_CLOEXEC);
   std::vector<std::string> storage;
   storage.push_back(executable);
   storage.insert(storage.end(), args.begin(), args.end());
   std::vector<char*> argv;
   for (auto& s : storage) argv.push_back(s.data());
   argv.push_back(nullptr);
-  pid_t pid = 0;
-  const int rc = posix_spawnp(&pid, executable.c_str(), &actions, nullptr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&actions);
-  HDDNET_CHECK(rc == 0, "cannot start ", FormatCommandLine(executable, args), ": ",
-               std::strerror(rc));
+  const pid_t parent_pid = ::getpid();
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    // The child dies with us: a COLMAP verifier or mapper left running after the parent
+    // was killed (-9 included) would go on writing the database the rerun resumes.
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent_pid) ::_exit(127);  // the parent died before prctl
+    ::dup2(out_fd, STDOUT_FILENO);
+    ::dup2(out_fd, STDERR_FILENO);
+    if (in_fd >= 0) ::dup2(in_fd, STDIN_FILENO);
+    ::execv(program.c_str(), argv.data());
+    ::_exit(127);
+  }
+  const int fork_errno = errno;
+  ::close(out_fd);
+  if (in_fd >= 0) ::close(in_fd);
+  HDDNET_CHECK(pid > 0, "cannot start ", FormatCommandLine(executable, args), ": ",
+               std::strerror(fork_errno));
   int status = 0;
   while (waitpid(pid, &status, 0) < 0) {
     HDDNET_CHECK(errno == EINTR, "waitpid failed for ", executable, ": ", std::strerror(errno));
   }
   if (WIFEXITED(status)) {
-    // posix_spawnp reports a missing executable through exit status 127 of the child.
+    // 127: exec failed in the child (as a shell reports it).
     return WEXITSTATUS(status);
   }
   if (WIFSIGNALED(status)) return 128 + WTERMSIG(status);

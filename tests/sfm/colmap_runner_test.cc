@@ -2,7 +2,13 @@
 
 #include <gtest/gtest.h>
 
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
 #include <filesystem>
+#include <thread>
 
 #include "util/error.h"
 #include "util/misc.h"
@@ -44,6 +50,43 @@ TEST(ColmapRunner, ExitStatusAndFailureMessage) {
     EXPECT_NE(m.find(dir + "/b.log"), std::string::npos) << m;
   }
   EXPECT_THROW(RunColmap("/nonexistent/colmap", {"help"}, dir + "/c.log"), Error);
+}
+
+// A verifier or mapper must not outlive a parent killed with -9: it would go on writing
+// the database that the rerun resumes.
+TEST(ColmapRunner, TheChildDiesWithItsParent) {
+  const std::string dir = TmpDir("runner_orphan");
+  const std::string pid_file = dir + "/child.pid";
+  const pid_t parent = ::fork();
+  ASSERT_GE(parent, 0);
+  if (parent == 0) {
+    RunProcess("/bin/sh", {"-c", "echo $$ > " + pid_file + ".tmp; mv " + pid_file + ".tmp " +
+                                     pid_file + "; exec sleep 60"},
+               dir + "/orphan.log");
+    ::_exit(0);
+  }
+  pid_t child = 0;
+  for (int i = 0; i < 200 && child == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(25));
+    if (fs::exists(pid_file)) child = std::stoi(ReadFileToString(pid_file));
+  }
+  ASSERT_GT(child, 0) << "the child never started";
+  ASSERT_EQ(::kill(child, 0), 0);
+  ::kill(parent, SIGKILL);
+  ::waitpid(parent, nullptr, 0);
+  bool gone = false;
+  for (int i = 0; i < 200 && !gone; ++i) {
+    // The child is reparented to init (or a subreaper), which reaps it once it is killed.
+    std::string stat;
+    try {
+      stat = ReadFileToString("/proc/" + std::to_string(child) + "/stat");
+    } catch (const Error&) {
+    }
+    gone = stat.empty() || stat.find(") Z") != std::string::npos;
+    if (!gone) std::this_thread::sleep_for(std::chrono::milliseconds(25));
+  }
+  EXPECT_TRUE(gone) << "child " << child << " outlived its parent";
+  if (!gone) ::kill(child, SIGKILL);
 }
 
 TEST(ColmapRunner, ExecutableChoice) {
