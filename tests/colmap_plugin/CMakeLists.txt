@@ -18,3 +18,10 @@ hddnet_add_test(colmap_plugin_localization_test
   LIBS hddnet_localization hddnet_util)
 add_dependencies(colmap_plugin_localization_test hddnet_colmap)
 target_include_directories(colmap_plugin_localization_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+
+# The fault campaign: kill -9, concurrent runs, file-size limits, read-only paths, broken
+# models (issue 14).
+hddnet_add_test(colmap_plugin_faults_test
+  faults_test.cc
+  LIBS hddnet_database hddnet_util SQLite::SQLite3)
+add_dependencies(colmap_plugin_faults_test hddnet_colmap)
