@@ -1,5 +1,12 @@
-add_library(hddnet_nets STATIC
+# The model file's configuration and byte layout, without LibTorch: light code (and the
+# fuzzers) depend on this alone.
+add_library(hddnet_model_format STATIC
   model_config.cc
+  model_format.cc)
+target_link_libraries(hddnet_model_format PUBLIC hddnet_util)
+target_compile_options(hddnet_model_format PRIVATE ${HDDNET_WARNINGS})
+
+add_library(hddnet_nets STATIC
   batch_norm_relu.cc
   layers.cc
   keynet.cc
@@ -8,6 +15,5 @@ add_library(hddnet_nets STATIC
   detector_cpu.cc
   hddnet.cc
   model_file.cc)
-target_link_libraries(hddnet_nets PUBLIC hddnet_util ${TORCH_LIBRARIES})
+target_link_libraries(hddnet_nets PUBLIC hddnet_model_format hddnet_util ${TORCH_LIBRARIES})
 target_compile_options(hddnet_nets PRIVATE ${HDDNET_WARNINGS})
-# model_config.h is torch-free; hddnet_nets_config lets light code depend on it alone.
