@@ -167,6 +167,16 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
                  "Extract: the mask must be CV_8UC1 of the image's size");
     HDDNET_CHECK(!budgets.empty(), "ExtractBudgets: no budgets given");
     for (int b : budgets) HDDNET_CHECK(b >= 1, "ExtractBudgets: budget ", b, " is not >= 1");
+    // A constant image (black frame, lens cap, blank scan) has nothing to detect, but
+    // the networks' padding still gives its borders a response: ~500 keypoints with
+    // identical descriptors that would all match each other.
+    double lowest = 0, highest = 0;
+    cv::minMaxLoc(gray, &lowest, &highest);
+    if (!(highest > lowest)) {
+      keypoints->assign(budgets.size(), FeatureKeypoints());
+      descriptors->assign(budgets.size(), FeatureDescriptors(0, descriptor_dim()));
+      return;
+    }
     torch::InferenceMode inference;
     nets::CpuAutocast autocast(bf16_);
     // Named scopes: what bench/extraction_profile.cc reports per stage (free when no

@@ -9,6 +9,7 @@
 #include "nets/model_file.h"
 #include "testing/blob_model.h"
 #include "util/error.h"
+#include "util/misc.h"
 
 namespace hddnet {
 namespace {
@@ -303,6 +304,66 @@ TEST(ExtractionOptions, PresetsSetTheSchemeOnly) {
   EXPECT_TRUE(r == "fp32" || r == "bf16") << r;
   o.precision = "half";
   EXPECT_THROW(o.Check(), Error);
+}
+
+// Images that decode to extreme content: no crash; either a clear Error (too small for the
+// networks: the extractor reports that image and goes on) or keypoints inside the image,
+// finite unit descriptors and the budget kept. Memory is bounded by max_image_size: the
+// 65000 px strips are downscaled to 1600 px before the networks see them.
+TEST(Extractor, ExtremeImagesGiveSaneOrEmptyFeatures) {
+  const std::string model = FindDefaultModelFile(nets::kDefaultModelFileName);
+  if (model.empty()) GTEST_SKIP() << "no shipped model";
+  HDDNetExtractionOptions o;
+  o.model_path = model;
+  o.num_threads = 2;
+  o.max_num_features = 500;
+  auto ex = FeatureExtractor::Create(o);
+  cv::Mat noise(240, 320, CV_32FC1);
+  cv::randu(noise, 0.0, 1.0);
+  const std::vector<std::pair<std::string, cv::Mat>> images = {
+      {"black", cv::Mat(240, 320, CV_32FC1, cv::Scalar(0))},
+      {"white", cv::Mat(240, 320, CV_32FC1, cv::Scalar(1))},
+      {"noise", noise},
+      {"65000x10", cv::Mat(10, 65000, CV_32FC1, cv::Scalar(0.5))},
+      {"10x65000", cv::Mat(65000, 10, CV_32FC1, cv::Scalar(0.5))},
+      {"noisy 65000x10", [] {
+         cv::Mat m(10, 65000, CV_32FC1);
+         cv::randu(m, 0.0, 1.0);
+         return m;
+       }()},
+      {"1x1", cv::Mat(1, 1, CV_32FC1, cv::Scalar(0.5))},
+      {"3x2", cv::Mat(2, 3, CV_32FC1, cv::Scalar(0.5))},
+      {"7x7 noise", noise(cv::Rect(0, 0, 7, 7)).clone()},
+  };
+  for (const auto& [name, image] : images) {
+    FeatureKeypoints kps;
+    FeatureDescriptors desc;
+    try {
+      ex->Extract(image, cv::Mat(), &kps, &desc);
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("too small"), std::string::npos) << name << ": " << e.what();
+      continue;
+    }
+    EXPECT_LE(kps.size(), 500u) << name;
+    EXPECT_EQ(static_cast<size_t>(desc.rows()), kps.size()) << name;
+    for (const auto& k : kps) {
+      EXPECT_TRUE(k.x >= 0 && k.x <= image.cols && k.y >= 0 && k.y <= image.rows)
+          << name << ": keypoint at " << k.x << ", " << k.y;
+      EXPECT_GT(k.scale, 0) << name;
+    }
+    EXPECT_TRUE(desc.allFinite()) << name;
+    for (Eigen::Index i = 0; i < desc.rows(); ++i)
+      EXPECT_NEAR(desc.row(i).norm(), 1.0, 1e-3) << name << " row " << i;
+  }
+  // Constant images have no structure to detect (the networks' padding alone would give
+  // their borders ~500 keypoints).
+  for (const int i : {0, 1}) {
+    FeatureKeypoints kps;
+    FeatureDescriptors desc;
+    ex->Extract(images[i].second, cv::Mat(), &kps, &desc);
+    EXPECT_TRUE(kps.empty()) << kps.size() << " keypoints on " << images[i].first;
+    EXPECT_EQ(desc.cols(), ex->descriptor_dim());
+  }
 }
 
 TEST(ExtractionOptions, CheckNamesTheOption) {
