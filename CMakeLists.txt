@@ -14,6 +14,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(HDDNET_BUILD_TESTS "Build the unit tests" ON)
 option(HDDNET_BUILD_BENCH "Build the benchmarks" ON)
+option(HDDNET_BUILD_FUZZERS "Build the libFuzzer targets (clang; see scripts/fuzz.sh)" OFF)
 
 include(GNUInstallDirs)
 
@@ -68,6 +69,9 @@ if(HDDNET_BUILD_TESTS)
 endif()
 if(HDDNET_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+if(HDDNET_BUILD_FUZZERS)
+  add_subdirectory(tests/fuzz)
 endif()
 
 install(DIRECTORY models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/hddnet_colmap/models
