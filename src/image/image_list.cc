@@ -60,6 +60,13 @@ std::vector<std::string> ListImages(const std::string& image_path,
     HDDNET_CHECK(!fs::path(name).is_absolute(), "image list '", image_list_path, "' line ",
                  line_no, ": '", name, "' is absolute; names must be relative to image_path '",
                  image_path, "'");
+    // The name is stored in the database as written: it must name a file inside
+    // image_path, once ("sub//a.jpg" and "sub/./a.jpg" would be other names of sub/a.jpg).
+    const std::string normal = fs::path(name).lexically_normal().generic_string();
+    HDDNET_CHECK(normal.rfind("..", 0) != 0, "image list '", image_list_path, "' line ",
+                 line_no, ": '", name, "' is outside image_path '", image_path, "'");
+    HDDNET_CHECK(normal == name, "image list '", image_list_path, "' line ", line_no, ": '",
+                 name, "' is not in normal form (write '", normal, "')");
     const fs::path full = root / name;
     std::error_code fec;
     HDDNET_CHECK(fs::is_regular_file(full, fec), "image list '", image_list_path, "' line ",

@@ -87,6 +87,20 @@ TEST(ImageList, ListFileErrors) {
   msg = ErrorText([&] { ListImages(root, list); });
   EXPECT_NE(msg.find("absolute"), std::string::npos) << msg;
 
+  // Names that leave image_path, or that are another spelling of a listed image.
+  const std::string outside = fs::path(root).filename().string() + "_outside.jpg";
+  WriteFileAtomic(root + "/../" + outside, "x");
+  for (const std::string& name : {"../" + outside, "sub/../../" + outside}) {
+    WriteFileAtomic(list, name + "\n");
+    msg = ErrorText([&] { ListImages(root, list); });
+    EXPECT_NE(msg.find("outside image_path"), std::string::npos) << name << ": " << msg;
+  }
+  for (const std::string name : {"sub/../b.jpg", "./b.jpg", "sub//c.JPG"}) {
+    WriteFileAtomic(list, name + "\n");
+    msg = ErrorText([&] { ListImages(root, list); });
+    EXPECT_NE(msg.find("normal form"), std::string::npos) << name << ": " << msg;
+  }
+
   msg = ErrorText([&] { ListImages(root, root + "/no_such_list.txt"); });
   EXPECT_NE(msg.find("no_such_list.txt"), std::string::npos) << msg;
 }
