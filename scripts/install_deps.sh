@@ -17,5 +17,6 @@ $SUDO apt-get install -y -qq --no-install-recommends \
   libexif-dev \
   libgtest-dev \
   gnuplot-nox bc time \
+  clang libclang-rt-14-dev \
   > /dev/null
 echo "dependencies installed"
