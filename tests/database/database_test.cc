@@ -1,4 +1,5 @@
 #include "database/database.h"
+#include "testing/error_text.h"
 
 #include <gtest/gtest.h>
 #include <sqlite3.h>
@@ -765,6 +766,40 @@ TEST(Database, PreservesForeignTablesAndRows) {
   EXPECT_EQ(raw.Column("SELECT label FROM foo ORDER BY id"),
             (std::vector<std::string>{"alpha", "beta", "gamma"}));
   EXPECT_EQ(raw.Scalar("PRAGMA user_version"), "77");  // not ours to change
+}
+
+// A user's tables, views and triggers (here an audit log of new images, and a trigger
+// that refuses a name) live on: ours write around them, the trigger fires, and a write
+// the trigger aborts leaves nothing half-done.
+TEST(Database, KeepsForeignTriggersAndViews) {
+  const std::string path = TestDir() + "/triggers.db";
+  { auto db = Database::Open(path); }
+  {
+    RawDb raw(path);
+    raw.Exec("CREATE TABLE audit (name TEXT NOT NULL)");
+    raw.Exec("CREATE TRIGGER log_images AFTER INSERT ON images BEGIN "
+             "INSERT INTO audit VALUES (new.name); END");
+    raw.Exec("CREATE TRIGGER no_tmp BEFORE INSERT ON images WHEN new.name LIKE 'tmp%' BEGIN "
+             "SELECT RAISE(ABORT, 'no tmp images'); END");
+    raw.Exec("CREATE VIEW named AS SELECT name FROM images");
+  }
+  std::mt19937 rng(5);
+  {
+    auto db = Database::Open(path);
+    AddImage(db.get(), "a.jpg", 5, 8, &rng);
+    Database::Transaction txn(db.get());
+    AddImage(db.get(), "b.jpg", 5, 8, &rng);
+    const std::string msg = testing::ErrorText([&] { AddImage(db.get(), "tmp.jpg", 5, 8, &rng); });
+    EXPECT_NE(msg.find("no tmp images"), std::string::npos) << msg;
+    EXPECT_NE(msg.find(path), std::string::npos) << msg;
+    // The transaction is abandoned: b.jpg goes with it.
+  }
+  RawDb raw(path);
+  EXPECT_EQ(raw.Column("SELECT name FROM audit"), (std::vector<std::string>{"a.jpg"}));
+  EXPECT_EQ(raw.Column("SELECT name FROM named"), (std::vector<std::string>{"a.jpg"}));
+  EXPECT_EQ(raw.Scalar("SELECT count(*) FROM sqlite_master WHERE type = 'trigger'"), "2");
+  EXPECT_EQ(raw.Scalar("SELECT count(*) FROM keypoints"), "1");
+  EXPECT_EQ(raw.Scalar("PRAGMA integrity_check"), "ok");
 }
 
 TEST(Database, UpgradesOldTwoViewGeometriesLikeColmap) {
