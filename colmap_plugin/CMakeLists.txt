@@ -2,7 +2,8 @@
 # that declares its options, parses them and calls the library; no algorithm lives here.
 set(HDDNET_COMMAND_SOURCES main.cc option_manager.cc feature_extractor_command.cc model_commands.cc)
 # Commands contributed by other modules are compiled in when present.
-foreach(cmd generate_scene_command matcher_commands sfm_commands localization_commands)
+foreach(cmd generate_scene_command matcher_commands sfm_commands localization_commands
+            draw_commands)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${cmd}.cc)
     list(APPEND HDDNET_COMMAND_SOURCES ${cmd}.cc)
     string(TOUPPER ${cmd} CMD_UPPER)

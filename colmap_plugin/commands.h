@@ -18,4 +18,6 @@ int RunPairsFromRetrieval(int argc, char** argv);
 int RunPairsFromCovisibility(int argc, char** argv);
 int RunLocalizer(int argc, char** argv);
 int RunLocalizationEvaluator(int argc, char** argv);
+int RunDrawKeypoints(int argc, char** argv);
+int RunDrawMatches(int argc, char** argv);
 }  // namespace hddnet

@@ -59,6 +59,12 @@ const std::vector<Command>& Commands() {
       {"localization_evaluator", hddnet::RunLocalizationEvaluator,
        "position and rotation errors of localised queries, percentages within thresholds"},
 #endif
+#ifdef HDDNET_HAVE_DRAW_COMMANDS
+      {"draw_keypoints", hddnet::RunDrawKeypoints,
+       "PNG per image: its keypoints from a database, scaled by scale, coloured by score rank"},
+      {"draw_matches", hddnet::RunDrawMatches,
+       "PNG of an image pair side by side: verified inlier matches and the other raw matches"},
+#endif
   };
   return commands;
 }

@@ -1,0 +1,2 @@
+hddnet_add_test(visualization_test drawing_test.cc LIBS hddnet_visualization hddnet_util)
+add_dependencies(visualization_test hddnet_colmap)
