@@ -21,6 +21,8 @@ void AddDrawingOptions(OptionManager* opts, DrawingOptions* o) {
   opts->Add("Drawing.radius_per_scale", &o->radius_per_scale,
             "circle radius in pixels per unit of keypoint scale");
   opts->Add("Drawing.max_size", &o->max_size, "longer side of the picture at most (pixels)");
+  opts->Add("Drawing.max_inlier_lines", &o->max_inlier_lines,
+            "verified inlier matches drawn at most (a fixed random subset)");
   opts->Add("Drawing.max_outlier_lines", &o->max_outlier_lines,
             "raw matches that failed verification drawn at most");
 }

@@ -75,7 +75,8 @@ cv::Mat WithLegend(const cv::Mat& image,
 void DrawingOptions::Check() const {
   HDDNET_CHECK(radius_per_scale > 0, "radius_per_scale must be > 0");
   HDDNET_CHECK(max_size >= 64, "max_size must be >= 64");
-  HDDNET_CHECK(max_outlier_lines >= 0, "max_outlier_lines must be >= 0");
+  HDDNET_CHECK(max_inlier_lines >= 0 && max_outlier_lines >= 0,
+               "max_inlier_lines and max_outlier_lines must be >= 0");
 }
 
 std::string TwoViewConfigName(int config) {
@@ -134,25 +135,29 @@ cv::Mat DrawMatches(const cv::Mat& image1, const FeatureKeypoints& keypoints1,
              colour, thickness, cv::LINE_AA, kShift);
   };
   const std::set<FeatureMatch> inliers(inlier_matches.begin(), inlier_matches.end());
-  std::vector<FeatureMatch> outliers;
+  std::vector<FeatureMatch> outliers, shown_inliers;
   for (const auto& m : raw_matches)
     if (valid(m) && !inliers.count(m)) outliers.push_back(m);
+  for (const auto& m : inlier_matches)
+    if (valid(m)) shown_inliers.push_back(m);
   std::mt19937 rng(0);  // the same subset every time
-  std::shuffle(outliers.begin(), outliers.end(), rng);
-  if (outliers.size() > static_cast<size_t>(options.max_outlier_lines))
-    outliers.resize(static_cast<size_t>(options.max_outlier_lines));
+  for (const auto& [lines, cap] : {std::pair{&outliers, options.max_outlier_lines},
+                             std::pair{&shown_inliers, options.max_inlier_lines}}) {
+    std::shuffle(lines->begin(), lines->end(), rng);
+    if (lines->size() > static_cast<size_t>(cap)) lines->resize(static_cast<size_t>(cap));
+  }
   const cv::Scalar kRed(60, 60, 230), kGreen(80, 220, 80);
   for (const auto& m : outliers) line(m, kRed, 1);
-  for (const auto& m : inlier_matches)
-    if (valid(m)) line(m, kGreen, 1);
+  for (const auto& m : shown_inliers) line(m, kGreen, 1);
+  const size_t num_other = counts.num_raw - std::min(counts.num_raw, counts.num_inliers);
+  auto drawn = [](size_t shown, size_t total) {
+    return shown < total ? " (" + std::to_string(shown) + " drawn)" : std::string();
+  };
   return WithLegend(out, {{std::to_string(counts.num_inliers) + " verified inlier matches (" +
-                     TwoViewConfigName(counts.config) + ")",
+                     TwoViewConfigName(counts.config) + ")" +
+                     drawn(shown_inliers.size(), counts.num_inliers),
                  kGreen},
-                {std::to_string(counts.num_raw - std::min(counts.num_raw, counts.num_inliers)) +
-                     " other raw matches" +
-                     (outliers.size() < counts.num_raw - std::min(counts.num_raw, counts.num_inliers)
-                          ? " (" + std::to_string(outliers.size()) + " drawn)"
-                          : ""),
+                {std::to_string(num_other) + " other raw matches" + drawn(outliers.size(), num_other),
                  kRed},
                 {std::to_string(counts.num_keypoints1) + " and " +
                      std::to_string(counts.num_keypoints2) + " keypoints",

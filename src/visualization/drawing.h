@@ -16,7 +16,10 @@ namespace hddnet {
 struct DrawingOptions {
   double radius_per_scale = 4;  // circle radius in pixels per unit of keypoint scale
   int max_size = 2000;          // the picture's longer side is downscaled to at most this
-  int max_outlier_lines = 2000; // raw-but-not-inlier matches drawn (a random subset)
+  // Lines drawn at most, a fixed random subset of each kind (a wall of 1000 lines hides
+  // the image); the legend gives the full counts.
+  int max_inlier_lines = 500;
+  int max_outlier_lines = 500;
   void Check() const;
 };
 
