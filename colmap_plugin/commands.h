@@ -20,4 +20,5 @@ int RunLocalizer(int argc, char** argv);
 int RunLocalizationEvaluator(int argc, char** argv);
 int RunDrawKeypoints(int argc, char** argv);
 int RunDrawMatches(int argc, char** argv);
+int RunExportEth(int argc, char** argv);
 }  // namespace hddnet

@@ -65,6 +65,10 @@ const std::vector<Command>& Commands() {
       {"draw_matches", hddnet::RunDrawMatches,
        "PNG of an image pair side by side: verified inlier matches and the other raw matches"},
 #endif
+#ifdef HDDNET_HAVE_INTEROP_COMMANDS
+      {"export_eth", hddnet::RunExportEth,
+       "keypoints, descriptors and matches as the ETH local-feature benchmark's .bin files"},
+#endif
   };
   return commands;
 }

@@ -1,0 +1,1 @@
+hddnet_add_test(interop_test eth_format_test.cc LIBS hddnet_interop hddnet_database hddnet_util)
