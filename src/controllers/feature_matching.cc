@@ -124,14 +124,14 @@ FeatureMatchingSummary MatchImagePairs(const FeatureMatchingOptions& options,
     }
     transaction.Commit();
     log << "Matched pairs " << e << " / " << pairs.size() << " in "
-        << FormatDuration(timer.ElapsedSeconds()) << "\n";
+        << FormatDuration(timer.ElapsedSeconds()) << std::endl;  // progress: flushed
   }
   for (const auto& p : pairs) name_pairs.emplace_back(names[p.first], names[p.second]);
   if (s.interrupted || options.skip_geometric_verification || pairs.empty()) return s;
 
   db.reset();  // COLMAP writes the database now
   log << "Geometric verification by colmap matches_importer (log: "
-      << VerificationLogPath(options.database_path, options.verification) << ")\n";
+      << VerificationLogPath(options.database_path, options.verification) << ")" << std::endl;
   VerifyWithColmap(options.database_path, name_pairs, options.verification);
   s.verified = true;
   db = Database::Open(options.database_path);

@@ -234,7 +234,7 @@ struct Reference {
   fs::path images;
   std::string extract, match, verify;  // the commands' options, without --database_path
   fs::path features_db, matches_db, verified_db;
-  double extract_seconds = 0, match_seconds = 0, verify_seconds = 0;
+  double extract_seconds = 0;  // the whole run, start-up included
 };
 
 Reference MakeReference(const fs::path& dir) {
@@ -258,68 +258,98 @@ Reference MakeReference(const fs::path& dir) {
   EXPECT_EQ(r.code, 0) << r.out;
   ref.matches_db = dir / "matches.db";
   fs::copy_file(ref.features_db, ref.matches_db);
-  t = Clock::now();
   r = RunCommand("exhaustive_matcher --database_path " + Q(ref.matches_db) + ref.match, dir / "m.log");
-  ref.match_seconds = std::chrono::duration<double>(Clock::now() - t).count();
   EXPECT_EQ(r.code, 0) << r.out;
   ref.verified_db = dir / "verified.db";
   fs::copy_file(ref.matches_db, ref.verified_db);
-  t = Clock::now();
   r = RunCommand("exhaustive_matcher --database_path " + Q(ref.verified_db) + ref.verify, dir / "v.log");
-  ref.verify_seconds = std::chrono::duration<double>(Clock::now() - t).count();
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(Count(ref.verified_db, "two_view_geometries"), 15u);
   return ref;
 }
 
+// Kills the run once its log shows `marker` `count` times, `delay` seconds later (or
+// lets it finish first). True if it was killed.
+bool KillAtProgress(pid_t pid, const fs::path& log, const std::string& marker, int count,
+                    double delay) {
+  auto occurrences = [&] {
+    const std::string text = fs::exists(log) ? ReadFileToString(log.string()) : "";
+    int n = 0;
+    for (size_t p = text.find(marker); p != std::string::npos; p = text.find(marker, p + 1)) ++n;
+    return n;
+  };
+  int status;
+  while (occurrences() < count) {
+    if (::waitpid(pid, &status, WNOHANG) == pid) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  return KillAfter(pid, delay);
+}
+
+// Where in a run the kills land: after `count` lines of `marker` (spread evenly over
+// [0, max_count] across the runs, so that start-up, the middle and the end are all hit),
+// plus a seeded random delay in [0, max_delay] s.
+struct KillPoints {
+  std::string marker;
+  int max_count;
+  double max_delay;
+};
+
 // Runs `command` on a copy of `start` (none: a new database), kills it -9 at seeded
-// random moments within `seconds`, checks the database after each kill, reruns it to
+// random points of its progress, checks the database after each kill, reruns it to
 // completion and compares with `expected`.
 void KillAndResume(const std::string& what, const fs::path& dir, const fs::path& start,
-                   const std::string& command, double seconds, const fs::path& expected) {
-  const int kRuns = 4;
+                   const std::string& command, const KillPoints& points,
+                   const fs::path& expected) {
+  const int kRuns = 5;
   std::mt19937 rng(20261215);
-  std::uniform_real_distribution<double> moment(0.1 * seconds, 0.95 * seconds);
+  std::uniform_real_distribution<double> delay(0, points.max_delay);
   int killed = 0;
   std::string states;
   for (int run = 0; run < kRuns; ++run) {
     const fs::path db = dir / ("run" + std::to_string(run) + ".db");
     if (!start.empty()) fs::copy_file(start, db);
     const std::string args = command + " --database_path " + Q(db);
-    const double t = moment(rng);
-    const bool was_killed = KillAfter(Spawn(args, dir / "killed.log"), t);
+    const int c = run * points.max_count / (kRuns - 1);
+    const double t = delay(rng);
+    const fs::path log = dir / ("killed" + std::to_string(run) + ".log");
+    const bool was_killed = KillAtProgress(Spawn(args, log), log, points.marker, c, t);
     killed += was_killed;
+    const std::string at = Msg(c, " x '", points.marker, "' + ", t, " s");
     const std::vector<std::string> survivors = SurvivorsMentioning(db.string());
     EXPECT_TRUE(survivors.empty()) << what << ": a process outlived the kill: " << Join(survivors);
     if (fs::exists(db)) {
-      EXPECT_EQ(Problems(db), std::vector<std::string>()) << what << " killed at " << t << " s";
+      EXPECT_EQ(Problems(db), std::vector<std::string>()) << what << " killed at " << at;
     }
-    states += Msg(" ", FormatDouble(std::round(t * 100) / 100), "s:",
+    states += Msg(" ", c, "+", FormatDouble(std::round(t * 1000) / 1000), "s:",
                   Count(db, "hddnet_features"), "i/", Count(db, "matches"), "m/",
                   Count(db, "two_view_geometries"), "g");
     const Result r = RunCommand(args, dir / "resumed.log");
-    ASSERT_EQ(r.code, 0) << what << " resumed after a kill at " << t << " s:\n" << r.out;
-    EXPECT_EQ(Digest(db), Digest(expected)) << what << " killed at " << t << " s";
+    ASSERT_EQ(r.code, 0) << what << " resumed after a kill at " << at << ":\n" << r.out;
+    EXPECT_EQ(Digest(db), Digest(expected)) << what << " killed at " << at;
     EXPECT_EQ(Problems(db), std::vector<std::string>());
   }
-  EXPECT_GE(killed, kRuns / 2) << what << ": most runs finished before their kill";
-  std::printf("FAULT kill -9 during %s: %d runs, %d killed mid-run, data lost 0; "
-              "state at kill (images/matches/geometries):%s\n",
+  EXPECT_GE(killed, kRuns - 1) << what << ": the runs finished before their kill";
+  std::printf("FAULT kill -9 during %s: %d runs, %d killed mid-run, data lost 0; kill point "
+              "(progress lines + delay) and what the database held (images/matches/"
+              "geometries):%s\n",
               what.c_str(), kRuns, killed, states.c_str());
 }
 
 TEST(Faults, KillDuringExtractionResumesToTheUninterruptedResult) {
   const fs::path dir = TestDir("kill_extraction");
   const Reference ref = MakeReference(dir);
-  KillAndResume("extraction", dir, "", "feature_extractor" + ref.extract, ref.extract_seconds,
-                ref.features_db);
+  // After 0-5 images (one per transaction), within the next image's time.
+  KillAndResume("extraction", dir, "", "feature_extractor" + ref.extract,
+                {"keypoints in", 5, ref.extract_seconds / 8}, ref.features_db);
 }
 
 TEST(Faults, KillDuringMatchingResumesToTheUninterruptedResult) {
   const fs::path dir = TestDir("kill_matching");
   const Reference ref = MakeReference(dir);
+  // After 0-14 of the 15 one-pair transactions, within a few pairs' time.
   KillAndResume("matching", dir, ref.features_db, "exhaustive_matcher" + ref.match,
-                ref.match_seconds, ref.matches_db);
+                {"Matched pairs", 14, 0.005}, ref.matches_db);
 }
 
 TEST(Faults, KillDuringVerificationResumesToTheUninterruptedResult) {
@@ -329,7 +359,7 @@ TEST(Faults, KillDuringVerificationResumesToTheUninterruptedResult) {
   // The raw matches are all there: the run goes straight to COLMAP's verifier, which
   // dies with its parent.
   KillAndResume("verification", dir, ref.matches_db, "exhaustive_matcher" + ref.verify,
-                ref.verify_seconds, ref.verified_db);
+                {"Geometric verification", 1, 0.5}, ref.verified_db);
 }
 
 // Two runs on a database that a third writer (this test, through the same lock) holds:
