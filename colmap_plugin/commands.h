@@ -21,4 +21,8 @@ int RunLocalizationEvaluator(int argc, char** argv);
 int RunDrawKeypoints(int argc, char** argv);
 int RunDrawMatches(int argc, char** argv);
 int RunExportEth(int argc, char** argv);
+int RunExportFeatures(int argc, char** argv);
+int RunExportMatches(int argc, char** argv);
+int RunImportFeatures(int argc, char** argv);
+int RunImportMatches(int argc, char** argv);
 }  // namespace hddnet

@@ -68,6 +68,12 @@ const std::vector<Command>& Commands() {
 #ifdef HDDNET_HAVE_INTEROP_COMMANDS
       {"export_eth", hddnet::RunExportEth,
        "keypoints, descriptors and matches as the ETH local-feature benchmark's .bin files"},
+      {"export_features", hddnet::RunExportFeatures, "features of a database as hloc's features.h5"},
+      {"export_matches", hddnet::RunExportMatches, "raw matches of a database as hloc's matches.h5"},
+      {"import_features", hddnet::RunImportFeatures,
+       "hloc features.h5 (SuperPoint, DISK, ALIKED, ...) into a COLMAP database"},
+      {"import_matches", hddnet::RunImportMatches,
+       "hloc matches.h5 of a pairs file into a database, then verify with colmap"},
 #endif
   };
   return commands;

@@ -15,6 +15,7 @@ $SUDO apt-get install -y -qq --no-install-recommends \
   libsqlite3-dev sqlite3 \
   libboost-program-options-dev \
   libexif-dev \
+  libhdf5-dev \
   libgtest-dev \
   gnuplot-nox bc time \
   clang libclang-rt-14-dev \
