@@ -47,15 +47,6 @@ std::unique_ptr<Database> OpenExisting(const std::string& path) {
   return Database::Open(path);
 }
 
-int Guarded(const std::function<int()>& f) {
-  try {
-    return f();
-  } catch (const std::exception& e) {
-    std::cerr << "ERROR: " << e.what() << "\n";
-    return 1;
-  }
-}
-
 }  // namespace
 
 int RunDrawKeypoints(int argc, char** argv) {
@@ -69,7 +60,7 @@ int RunDrawKeypoints(int argc, char** argv) {
   AddDrawingOptions(&opts, &o);
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
-  return Guarded([&] {
+  return ReportErrors([&] {
     o.Check();
     auto db = OpenExisting(database_path);
     std::vector<std::string> list;
@@ -102,7 +93,7 @@ int RunDrawMatches(int argc, char** argv) {
   AddDrawingOptions(&opts, &o);
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
-  return Guarded([&] {
+  return ReportErrors([&] {
     o.Check();
     auto db = OpenExisting(database_path);
     const ImageRecord a = FindImage(*db, name1), b = FindImage(*db, name2);

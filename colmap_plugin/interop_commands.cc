@@ -24,30 +24,24 @@ int RunExportEth(int argc, char** argv) {
   opts.AddBool("export_matches", &o.export_matches, "write matches/*.bin (the raw matches)");
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
-  try {
+  return ReportErrors([&] {
     const EthExportSummary s = ExportEthBenchmarkFiles(o);
     std::cout << "Wrote " << s.num_images << " images and " << s.num_pairs << " pairs to "
               << o.output_path << "\n";
     return 0;
-  } catch (const std::exception& e) {
-    std::cerr << "ERROR: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }
 
 namespace {
 
 int Report(const std::function<HlocSummary()>& run) {
-  try {
+  return ReportErrors([&] {
     const HlocSummary s = run();
     std::cout << "Done: " << s.num_images << " images, " << s.num_pairs << " pairs";
     if (s.num_skipped) std::cout << ", " << s.num_skipped << " images that already had features skipped";
     std::cout << "\n";
     return 0;
-  } catch (const std::exception& e) {
-    std::cerr << "ERROR: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }
 
 }  // namespace

@@ -112,4 +112,13 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
           "accept a model with random weights (smoke tests only)");
 }
 
+int ReportErrors(const std::function<int()>& run) {
+  try {
+    return run();
+  } catch (const std::exception& e) {
+    std::cerr << "ERROR: " << e.what() << "\n";
+    return 1;
+  }
+}
+
 }  // namespace hddnet

@@ -2,6 +2,7 @@
 // COLMAP-style command-line options: "--Section.name value", every option listed with
 // its default by -h, unknown options rejected with a clear message.
 #include <boost/program_options.hpp>
+#include <functional>
 #include <iomanip>
 #include <sstream>
 #include <string>
@@ -56,5 +57,8 @@ class OptionManager {
   boost::program_options::options_description desc_;
   std::string extraction_preset_;
 };
+
+// Runs a command's work: an exception is printed as "ERROR: <what>" and gives exit 1.
+int ReportErrors(const std::function<int()>& run);
 
 }  // namespace hddnet

@@ -24,8 +24,9 @@
 
 #include "database/write_lock.h"
 #include "testing/colmap.h"
-#include "util/hash.h"
+#include "testing/test_dir.h"
 #include "util/error.h"
+#include "util/hash.h"
 #include "util/misc.h"
 
 namespace hddnet {
@@ -36,12 +37,7 @@ using Clock = std::chrono::steady_clock;
 
 std::string Q(const fs::path& p) { return "'" + p.string() + "'"; }
 
-fs::path TestDir(const std::string& name) {
-  const fs::path d = fs::path(HDDNET_TEST_TMP_DIR) / "faults" / name;
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+fs::path TestDir(const std::string& name) { return testing::FreshTestDir("faults/" + name); }
 
 // `shell_prefix` runs before the command in the same shell (e.g. "ulimit -f 64;");
 // `launcher` runs it (e.g. "unshare -m sh script.sh", which ends in exec "$@").

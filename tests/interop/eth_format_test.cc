@@ -6,6 +6,7 @@
 
 #include "database/database.h"
 #include "testing/error_text.h"
+#include "testing/test_dir.h"
 #include "util/misc.h"
 
 namespace hddnet {
@@ -13,12 +14,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path TestDir(const std::string& name) {
-  const fs::path d = fs::path(HDDNET_TEST_TMP_DIR) / "interop" / name;
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+fs::path TestDir(const std::string& name) { return testing::FreshTestDir("interop/" + name); }
 
 image_t AddImage(Database* db, const std::string& name, int n) {
   Camera camera;

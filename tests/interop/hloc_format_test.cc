@@ -7,6 +7,7 @@
 
 #include "database/database.h"
 #include "testing/error_text.h"
+#include "testing/test_dir.h"
 #include "util/misc.h"
 
 namespace hddnet {
@@ -14,12 +15,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path TestDir(const std::string& name) {
-  const fs::path d = fs::path(HDDNET_TEST_TMP_DIR) / "interop_hloc" / name;
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+fs::path TestDir(const std::string& name) { return testing::FreshTestDir("interop_hloc/" + name); }
 
 // h5py's float16 (numpy's half), which hloc writes by default (as_half).
 hid_t Float16() {
