@@ -96,6 +96,37 @@ bool PngReachesIend(const std::string& d) {
   return false;
 }
 
+// The frame size a JPEG declares in its first SOF segment; false when none is found.
+bool JpegDeclaredSize(const std::string& d, uint64_t* width, uint64_t* height) {
+  const auto* p = reinterpret_cast<const unsigned char*>(d.data());
+  const size_t n = d.size();
+  size_t pos = 2;
+  while (pos + 4 <= n) {
+    if (p[pos] != 0xFF) return false;
+    const unsigned char marker = p[pos + 1];
+    if (marker == 0xFF) {
+      ++pos;
+      continue;
+    }
+    if (marker == 0xD8 || marker == 0x01 || (marker >= 0xD0 && marker <= 0xD7)) {
+      pos += 2;
+      continue;
+    }
+    const size_t len = (static_cast<size_t>(p[pos + 2]) << 8) | p[pos + 3];
+    const bool sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 &&
+                     marker != 0xCC;
+    if (sof) {
+      if (pos + 9 > n) return false;
+      *height = (static_cast<uint64_t>(p[pos + 5]) << 8) | p[pos + 6];
+      *width = (static_cast<uint64_t>(p[pos + 7]) << 8) | p[pos + 8];
+      return true;
+    }
+    if (marker == 0xDA || len < 2) return false;  // scan data before any frame header
+    pos += 2 + len;
+  }
+  return false;
+}
+
 // ---------------------------------------------------------------------------
 // EXIF through libexif.
 
@@ -179,9 +210,18 @@ Bitmap ReadBitmap(const std::string& path, bool apply_exif_orientation) {
   HDDNET_CHECK(data.size() < static_cast<size_t>(std::numeric_limits<int>::max()),
                "image file '", path, "' is too large (", data.size(), " bytes)");
 
+  // A few bytes can declare a huge image, which the decoder allocates before finding the
+  // data missing (a 20000 x 20000 16-bit PNG of 100 bytes took 17 s and 2.4 GB of address
+  // space): the declared size is checked first.
+  auto check_declared = [&](uint64_t w, uint64_t h) {
+    HDDNET_CHECK(w * h <= kMaxImagePixels, "image file '", path, "' declares ", w, "x", h,
+                 " pixels, more than the ", kMaxImagePixels, " this reader decodes");
+  };
   if (IsJpeg(data)) {
     HDDNET_CHECK(JpegReachesEoi(data), "image file '", path,
                  "' is truncated or corrupt: JPEG without end-of-image marker (0xFFD9)");
+    uint64_t w = 0, h = 0;
+    if (JpegDeclaredSize(data, &w, &h)) check_declared(w, h);
   } else if (IsPng(data)) {
     HDDNET_CHECK(PngReachesIend(data), "image file '", path,
                  "' is truncated or corrupt: PNG without IEND chunk");
@@ -191,6 +231,8 @@ Bitmap ReadBitmap(const std::string& path, bool apply_exif_orientation) {
                      (ReadBe32(p + 16) > 0 && ReadBe32(p + 20) > 0),
                  "image file '", path, "' has a zero-size image (", ReadBe32(p + 16), "x",
                  ReadBe32(p + 20), ")");
+    if (data.size() >= 24 && std::memcmp(p + 12, "IHDR", 4) == 0)
+      check_declared(ReadBe32(p + 16), ReadBe32(p + 20));
   }
 
   cv::Mat image;

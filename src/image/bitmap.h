@@ -3,6 +3,7 @@
 // (no EXIF rotation), plus the EXIF focal length that seeds the camera prior.
 #include <opencv2/core.hpp>
 
+#include <cstdint>
 #include <string>
 
 namespace hddnet {
@@ -15,6 +16,11 @@ struct Bitmap {
   int width() const { return image.cols; }
   int height() const { return image.rows; }
 };
+
+// The most pixels ReadBitmap decodes (16384 x 16384; a 260-megapixel photo still fits).
+// JPEG and PNG files that declare more are refused before decoding; other formats are
+// bounded by OpenCV's own limit (2^30 pixels).
+constexpr uint64_t kMaxImagePixels = uint64_t{1} << 28;
 
 // Reads an image file. By default the EXIF orientation tag is ignored, as COLMAP 3.8
 // does (FreeImage_Load does not rotate), so that keypoints and the database's

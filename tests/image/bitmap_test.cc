@@ -175,6 +175,20 @@ TEST(Bitmap, RejectsNonImages) {
   msg = ErrorText([&] { ReadBitmap(dir + "/zero.png"); });
   EXPECT_NE(msg.find("zero.png"), std::string::npos) << msg;
   EXPECT_NE(msg.find("zero-size"), std::string::npos) << msg;
+
+  // A few bytes declaring 20000 x 20000: refused before the decoder allocates it. The
+  // PNG header is the zero-size one with the size patched in; the JPEG is SOI, SOF0, EOI.
+  std::string huge_png = zero;
+  const char big[8] = {0, 0, 0x4e, 0x20, 0, 0, 0x4e, 0x20};  // 20000, 20000 big-endian
+  huge_png.replace(16, 8, big, 8);
+  WriteFileAtomic(dir + "/huge.png", huge_png);
+  const std::string huge_jpg = std::string("\xff\xd8\xff\xc0\x00\x0b\x08\x4e\x20\x4e\x20\x01\x01\x11\x00"
+                                           "\xff\xd9", 17);
+  WriteFileAtomic(dir + "/huge.jpg", huge_jpg);
+  for (const char* name : {"/huge.png", "/huge.jpg"}) {
+    msg = ErrorText([&] { ReadBitmap(dir + name); });
+    EXPECT_NE(msg.find("declares 20000x20000 pixels"), std::string::npos) << name << ": " << msg;
+  }
 }
 
 // ---------------------------------------------------------------------------
