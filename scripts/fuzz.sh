@@ -40,6 +40,8 @@ cmake -S . -B "$BUILD" -DCMAKE_BUILD_TYPE=Release -DCMAKE_C_COMPILER="$CC_CLANG"
 cmake --build "$BUILD" -j"$(nproc)" --target hddnet_fuzzers
 SEEDS="$BUILD/fuzz-seeds"
 ASAN_OPTIONS=detect_leaks=0 "$BUILD/tests/fuzz/make_fuzz_seeds" "$SEEDS" models/hddnet_default.hddnet
+# Real files beside the encoder-made seeds: a plot the evaluation wrote (PNG).
+cp eval/results/oxford-affine-2026-12-15-schemes/default/mma.png "$SEEDS/image_reader/real_plot.png" 2>/dev/null || true
 
 export ASAN_OPTIONS="detect_leaks=1:allocator_may_return_null=1"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
