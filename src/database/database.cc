@@ -196,11 +196,10 @@ const std::vector<TableSpec>& TableSpecs() {
   return specs;
 }
 
-// The operating system's reason for an I/O failure, e.g. " (File too large)": "disk I/O
-// error" alone does not tell a full disk from a file-size limit or a vanished mount.
-// Other errors get none (the saved errno may be stale).
-// SQLite's saved errno is often overwritten by later calls, so the likely causes are
-// also looked up: a file-size limit (ulimit -f) and the free space of the file system.
+// The likely cause of an I/O failure, e.g. " (a file-size limit of 32768 bytes is set
+// (ulimit -f))": "disk I/O error" alone does not tell a full disk from a file-size limit
+// or a read-only mount. SQLite's saved errno is often overwritten by later calls, so the
+// limit and the file system are looked up too. Other errors get nothing.
 std::string SystemReason(sqlite3* db, const std::string& path) {
   if (db == nullptr) return "";
   const int code = sqlite3_errcode(db) & 0xff;
