@@ -41,8 +41,12 @@ std::unique_ptr<DatabaseWriteLock> DatabaseWriteLock::Acquire(const std::string&
   for (;;) {
     // O_CLOEXEC: a COLMAP child must not inherit (and so outlive us holding) the lock.
     const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    const int open_errno = errno;
     HDDNET_CHECK(fd >= 0, "Database ", database_path, ": cannot create its lock file ", path,
-                 ": ", std::strerror(errno));
+                 ": ", std::strerror(open_errno),
+                 open_errno == EACCES || open_errno == EROFS || open_errno == EPERM
+                     ? " (the database's folder is read-only or not writable)"
+                     : "");
     if (::flock(fd, LOCK_EX | LOCK_NB) == 0) {
       // The previous holder unlinks the file before unlocking: if ours is no longer the
       // file at `path`, we locked a dead inode and must start again.

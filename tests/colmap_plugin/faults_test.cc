@@ -495,8 +495,9 @@ TEST(Faults, ReadOnlyDatabaseIsReportedAndUntouched) {
     if (RunCommand("help", dir / "probe.log", "", launcher).code != 0)
       GTEST_SKIP() << "root without mount namespaces: cannot make a read-only path";
   } else {
-    fs::permissions(ro, fs::perms::owner_write | fs::perms::group_write | fs::perms::others_write,
-                    fs::perm_options::remove);
+    for (const fs::path& p : {db, ro})
+      fs::permissions(p, fs::perms::owner_write | fs::perms::group_write | fs::perms::others_write,
+                      fs::perm_options::remove);
   }
   auto run = [&](const std::string& args, const std::string& log) {
     return RunCommand(args, dir / log, "", launcher);
@@ -509,7 +510,9 @@ TEST(Faults, ReadOnlyDatabaseIsReportedAndUntouched) {
       run("feature_extractor --database_path " + Q(ro / "new.db") + ref.extract, "x.log");
   EXPECT_EQ(extractor.code, 1) << extractor.out;
   EXPECT_NE(extractor.out.find((ro / "new.db").string()), std::string::npos) << extractor.out;
-  if (launcher.empty()) fs::permissions(ro, fs::perms::owner_write, fs::perm_options::add);
+  if (launcher.empty()) {
+    for (const fs::path& p : {ro, db}) fs::permissions(p, fs::perms::owner_write, fs::perm_options::add);
+  }
   EXPECT_EQ(Bytes(db), before) << "the read-only database changed";
   EXPECT_FALSE(fs::exists(ro / "new.db"));
   std::printf("FAULT read-only database path: 2 runs (matcher, extractor), reported, data "
