@@ -4,22 +4,25 @@
 # committed regression inputs (tests/fuzz/regressions/<target>/). Fails if any target
 # crashes, leaks, trips a sanitizer, hangs (>10 s per input) or exceeds the memory limit;
 # the input is saved under <build>/fuzz-artifacts/ and its path printed.
-#   scripts/fuzz.sh [--seconds N] [--build DIR] [--report FILE] [target...]
-# Defaults: 20 s per target, build-fuzz, all targets. Needs clang and libclang-rt-14-dev
+#   scripts/fuzz.sh [--seconds N] [--seed S] [--build DIR] [--report FILE] [target...]
+# Defaults: 20 s per target, libFuzzer seed 1 (the test command's runs repeat; 0 draws a
+# new seed each run, for exploring), build-fuzz, all targets. Needs clang and libclang-rt-14-dev
 # (scripts/install_deps.sh). Longer runs: --seconds 3600; the corpus grows in
 # <build>/fuzz-corpus/<target>/ and is reused by the next run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SECS=20
+SEED=1
 BUILD=build-fuzz
 REPORT=""
 TARGETS=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --seconds) SECS="$2"; shift 2 ;;
+    --seed) SEED="$2"; shift 2 ;;
     --build) BUILD="$2"; shift 2 ;;
     --report) REPORT="$2"; shift 2 ;;
-    -h|--help) sed -n '2,11p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
     *) TARGETS+=("$1"); shift ;;
   esac
 done
@@ -56,7 +59,7 @@ for t in "${TARGETS[@]}"; do
   log="$BUILD/fuzz-$t.log"
   rc=0
   # Images up to 256 KiB; the memory limit stands for "no unbounded memory".
-  "$BUILD/tests/fuzz/fuzz_$t" -max_total_time="$SECS" -timeout=10 -rss_limit_mb=3072 \
+  "$BUILD/tests/fuzz/fuzz_$t" -max_total_time="$SECS" -seed="$SEED" -timeout=10 -rss_limit_mb=3072 \
     -max_len=262144 -print_final_stats=1 -artifact_prefix="$BUILD/fuzz-artifacts/$t-" \
     "$corpus" > "$log" 2>&1 || rc=$?
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")

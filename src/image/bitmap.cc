@@ -4,6 +4,7 @@
 #include <libexif/exif-loader.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -127,6 +128,43 @@ bool JpegDeclaredSize(const std::string& d, uint64_t* width, uint64_t* height) {
   return false;
 }
 
+// The size a PNM (P1..P6) header declares: magic, then width and height as decimal
+// tokens separated by whitespace, '#' comments running to the end of their line.
+bool PnmDeclaredSize(const std::string& d, uint64_t* width, uint64_t* height) {
+  if (d.size() < 3 || d[0] != 'P' || d[1] < '1' || d[1] > '6') return false;
+  size_t pos = 2;
+  uint64_t values[2] = {0, 0};
+  for (uint64_t& v : values) {
+    while (pos < d.size() && (std::isspace(static_cast<unsigned char>(d[pos])) || d[pos] == '#')) {
+      if (d[pos] == '#') {
+        while (pos < d.size() && d[pos] != '\n') ++pos;
+      } else {
+        ++pos;
+      }
+    }
+    if (pos >= d.size() || !std::isdigit(static_cast<unsigned char>(d[pos]))) return false;
+    for (int digits = 0; pos < d.size() && std::isdigit(static_cast<unsigned char>(d[pos])); ++pos) {
+      if (++digits > 12) return false;  // far beyond any limit; no overflow
+      v = v * 10 + static_cast<uint64_t>(d[pos] - '0');
+    }
+  }
+  *width = values[0];
+  *height = values[1];
+  return true;
+}
+
+// The size a BMP declares (BITMAPINFOHEADER and later: int32 width and height at 18, 22;
+// a negative height means top-down).
+bool BmpDeclaredSize(const std::string& d, uint64_t* width, uint64_t* height) {
+  if (d.size() < 26 || d[0] != 'B' || d[1] != 'M') return false;
+  int32_t w, h;
+  std::memcpy(&w, d.data() + 18, 4);
+  std::memcpy(&h, d.data() + 22, 4);
+  *width = static_cast<uint64_t>(std::abs(static_cast<int64_t>(w)));
+  *height = static_cast<uint64_t>(std::abs(static_cast<int64_t>(h)));
+  return true;
+}
+
 // ---------------------------------------------------------------------------
 // EXIF through libexif.
 
@@ -233,6 +271,9 @@ Bitmap ReadBitmap(const std::string& path, bool apply_exif_orientation) {
                  ReadBe32(p + 20), ")");
     if (data.size() >= 24 && std::memcmp(p + 12, "IHDR", 4) == 0)
       check_declared(ReadBe32(p + 16), ReadBe32(p + 20));
+  } else {
+    uint64_t w = 0, h = 0;
+    if (PnmDeclaredSize(data, &w, &h) || BmpDeclaredSize(data, &w, &h)) check_declared(w, h);
   }
 
   cv::Mat image;

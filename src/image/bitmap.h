@@ -18,8 +18,8 @@ struct Bitmap {
 };
 
 // The most pixels ReadBitmap decodes (16384 x 16384; a 260-megapixel photo still fits).
-// JPEG and PNG files that declare more are refused before decoding; other formats are
-// bounded by OpenCV's own limit (2^30 pixels).
+// JPEG, PNG, PNM and BMP files that declare more are refused before decoding; other
+// formats (TIFF, WebP, ...) are bounded by OpenCV's own limit (2^30 pixels).
 constexpr uint64_t kMaxImagePixels = uint64_t{1} << 28;
 
 // Reads an image file. By default the EXIF orientation tag is ignored, as COLMAP 3.8

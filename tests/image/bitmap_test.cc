@@ -185,7 +185,13 @@ TEST(Bitmap, RejectsNonImages) {
   const std::string huge_jpg = std::string("\xff\xd8\xff\xc0\x00\x0b\x08\x4e\x20\x4e\x20\x01\x01\x11\x00"
                                            "\xff\xd9", 17);
   WriteFileAtomic(dir + "/huge.jpg", huge_jpg);
-  for (const char* name : {"/huge.png", "/huge.jpg"}) {
+  WriteFileAtomic(dir + "/huge.pgm", "P5\n# a comment\n20000 20000\n255\n" + std::string(64, '\0'));
+  std::string huge_bmp = "BM" + std::string(24, '\0');
+  const int32_t side = 20000;
+  std::memcpy(&huge_bmp[18], &side, 4);
+  std::memcpy(&huge_bmp[22], &side, 4);
+  WriteFileAtomic(dir + "/huge.bmp", huge_bmp + std::string(64, '\0'));
+  for (const char* name : {"/huge.png", "/huge.jpg", "/huge.pgm", "/huge.bmp"}) {
     msg = ErrorText([&] { ReadBitmap(dir + name); });
     EXPECT_NE(msg.find("declares 20000x20000 pixels"), std::string::npos) << name << ": " << msg;
   }
