@@ -1,4 +1,7 @@
 include(GoogleTest)
+# Per-test time limit; scripts/sanitize.sh raises it (ASan runs the command-level tests'
+# dozens of hddnet_colmap processes several times slower).
+set(HDDNET_TEST_TIMEOUT 600 CACHE STRING "Seconds each test may run")
 # hddnet_add_test(<name> <source>... LIBS <lib>...): one GoogleTest executable, registered with CTest.
 function(hddnet_add_test name)
   cmake_parse_arguments(ARG "" "" "LIBS" ${ARGN})
@@ -10,7 +13,7 @@ function(hddnet_add_test name)
     HDDNET_TEST_TMP_DIR="${CMAKE_BINARY_DIR}/test_tmp"
     HDDNET_COLMAP_EXE="$<TARGET_FILE:hddnet_colmap>"
     COLMAP_EXECUTABLE="${COLMAP_EXECUTABLE}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${HDDNET_TEST_TIMEOUT})
 endfunction()
 
 # HDDNET_TEST_MODULES (a list) restricts the test folders built, for quick local loops.
