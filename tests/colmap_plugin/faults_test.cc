@@ -11,6 +11,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -230,7 +231,9 @@ struct Reference {
   fs::path images;
   std::string extract, match, verify;  // the commands' options, without --database_path
   fs::path features_db, matches_db, verified_db;
-  double extract_seconds = 0;  // the whole run, start-up included
+  // Median time of one image in the reference extraction (its "... in 0.35 s" lines):
+  // kill delays scale with it, not with the start-up (slow under sanitizers).
+  double image_seconds = 0;
 };
 
 Reference MakeReference(const fs::path& dir) {
@@ -248,9 +251,14 @@ Reference MakeReference(const fs::path& dir) {
               " --skip_geometric_verification 1";
   ref.verify = " --HDDNetMatching.num_threads 1 --HDDNetMatching.verification_num_threads 1";
   ref.features_db = dir / "features.db";
-  auto t = Clock::now();
   r = RunCommand("feature_extractor --database_path " + Q(ref.features_db) + ref.extract, dir / "x.log");
-  ref.extract_seconds = std::chrono::duration<double>(Clock::now() - t).count();
+  std::vector<double> per_image;
+  for (size_t p = r.out.find("keypoints in "); p != std::string::npos;
+       p = r.out.find("keypoints in ", p + 1))
+    per_image.push_back(std::stod(r.out.substr(p + 13)));
+  EXPECT_EQ(per_image.size(), 6u) << r.out;
+  std::sort(per_image.begin(), per_image.end());
+  ref.image_seconds = per_image.empty() ? 0.5 : per_image[per_image.size() / 2];
   EXPECT_EQ(r.code, 0) << r.out;
   ref.matches_db = dir / "matches.db";
   fs::copy_file(ref.features_db, ref.matches_db);
@@ -337,7 +345,7 @@ TEST(Faults, KillDuringExtractionResumesToTheUninterruptedResult) {
   const Reference ref = MakeReference(dir);
   // After 0-5 images (one per transaction), within the next image's time.
   KillAndResume("extraction", dir, "", "feature_extractor" + ref.extract,
-                {"keypoints in", 5, ref.extract_seconds / 8}, ref.features_db);
+                {"keypoints in", 5, ref.image_seconds}, ref.features_db);
 }
 
 TEST(Faults, KillDuringMatchingResumesToTheUninterruptedResult) {
