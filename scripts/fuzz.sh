@@ -4,14 +4,17 @@
 # committed regression inputs (tests/fuzz/regressions/<target>/). Fails if any target
 # crashes, leaks, trips a sanitizer, hangs (>10 s per input) or exceeds the memory limit;
 # the input is saved under <build>/fuzz-artifacts/ and its path printed.
-#   scripts/fuzz.sh [--seconds N] [--seed S] [--build DIR] [--report FILE] [target...]
-# Defaults: 20 s per target, libFuzzer seed 1 (the test command's runs repeat; 0 draws a
-# new seed each run, for exploring), build-fuzz, all targets. Needs clang and libclang-rt-14-dev
+#   scripts/fuzz.sh [--seconds N] [--runs R] [--seed S] [--build DIR] [--report FILE] [target...]
+# Defaults: 20 s per target, libFuzzer seed 1, build-fuzz, all targets. --runs R stops each
+# target after R inputs: with a fixed seed and a fresh corpus that run is the same on every
+# machine (the test command uses it, so CI replays what passed here; --seconds then only
+# caps it). --seed 0 draws a new seed each run, for exploring. Needs clang and libclang-rt-14-dev
 # (scripts/install_deps.sh). Longer runs: --seconds 3600; the corpus grows in
 # <build>/fuzz-corpus/<target>/ and is reused by the next run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SECS=20
+RUNS=-1
 SEED=1
 BUILD=build-fuzz
 REPORT=""
@@ -19,10 +22,11 @@ TARGETS=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --seconds) SECS="$2"; shift 2 ;;
+    --runs) RUNS="$2"; shift 2 ;;
     --seed) SEED="$2"; shift 2 ;;
     --build) BUILD="$2"; shift 2 ;;
     --report) REPORT="$2"; shift 2 ;;
-    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
     *) TARGETS+=("$1"); shift ;;
   esac
 done
@@ -58,10 +62,12 @@ for t in "${TARGETS[@]}"; do
   [ -d "tests/fuzz/regressions/$t" ] && cp -n "tests/fuzz/regressions/$t"/* "$corpus"/ 2>/dev/null || true
   log="$BUILD/fuzz-$t.log"
   rc=0
+  t0=$SECONDS
   # Images up to 256 KiB; the memory limit stands for "no unbounded memory".
-  "$BUILD/tests/fuzz/fuzz_$t" -max_total_time="$SECS" -seed="$SEED" -timeout=10 -rss_limit_mb=3072 \
+  "$BUILD/tests/fuzz/fuzz_$t" -max_total_time="$SECS" -runs="$RUNS" -seed="$SEED" -timeout=10 -rss_limit_mb=3072 \
     -max_len=262144 -print_final_stats=1 -artifact_prefix="$BUILD/fuzz-artifacts/$t-" \
     "$corpus" > "$log" 2>&1 || rc=$?
+  took=$((SECONDS - t0))
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo "?")
   size=$(ls "$corpus" | wc -l)
   crashes=0
@@ -71,8 +77,8 @@ for t in "${TARGETS[@]}"; do
     echo "fuzz_$t FAILED (exit $rc); log $log, input:" >&2
     grep -E "^(==[0-9]+==|SUMMARY|.*Test unit written to)" "$log" | head -20 >&2
   fi
-  echo "fuzz_$t: $execs executions in ${SECS} s, corpus $size, crashes $crashes"
-  table+="| $t | $SECS | $execs | $size | $crashes |\n"
+  echo "fuzz_$t: $execs executions in ${took} s, corpus $size, crashes $crashes"
+  table+="| $t | $took | $execs | $size | $crashes |\n"
 done
 if [ -n "$REPORT" ]; then printf "%b" "$table" > "$REPORT"; fi
 printf "%b" "$table"

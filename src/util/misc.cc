@@ -2,10 +2,12 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <charconv>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <atomic>
 #include <thread>
@@ -71,7 +73,10 @@ std::vector<double> ParseDoubleList(const std::string& s, const std::string& wha
 std::vector<int> ParseIntList(const std::string& s, const std::string& what) {
   std::vector<int> out;
   for (double v : ParseDoubleList(s, what)) {
-    HDDNET_CHECK(v == static_cast<int>(v), what, ": '", v, "' is not an integer");
+    // Range first: casting a double outside int's range (or NaN) is undefined behaviour.
+    HDDNET_CHECK(std::isfinite(v) && v >= std::numeric_limits<int>::min() &&
+                     v <= std::numeric_limits<int>::max() && v == std::trunc(v),
+                 what, ": '", v, "' is not an integer in int's range");
     out.push_back(static_cast<int>(v));
   }
   return out;

@@ -28,6 +28,13 @@ TEST(Misc, ParseDoubleListRejectsGarbage) {
   }
 }
 
+// Found by fuzz_model_file: "1e300" reached static_cast<int>, which is undefined.
+TEST(Misc, ParseIntListRejectsFractionsAndValuesOutsideInt) {
+  EXPECT_EQ(ParseIntList("3, -2,2147483647", "k"), (std::vector<int>{3, -2, 2147483647}));
+  for (const char* bad : {"1.5", "1e300", "-1e300", "2147483648", "nan", "inf", "-inf"})
+    EXPECT_THROW(ParseIntList(bad, "k"), Error) << bad;
+}
+
 TEST(Misc, FindOptionValueReadsBothFormsLastWins) {
   const char* args[] = {"cmd", "--a", "1", "--preset=fast", "--b", "--preset", "release", "--c"};
   char** argv = const_cast<char**>(args);
