@@ -75,5 +75,7 @@ if(HDDNET_BUILD_FUZZERS)
   add_subdirectory(tests/fuzz)
 endif()
 
-install(DIRECTORY models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/hddnet_colmap/models
-        FILES_MATCHING PATTERN "*.hddnet" PATTERN "*.md")
+# The shipped model and its card; training runs (checkpoints, logs) stay in the source tree.
+file(GLOB HDDNET_SHIPPED_MODELS ${CMAKE_SOURCE_DIR}/models/*.hddnet)
+install(FILES ${HDDNET_SHIPPED_MODELS} models/README.md
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/hddnet_colmap/models)
