@@ -378,7 +378,60 @@ bool CheckExistingFile(const std::string& path) {
   return true;
 }
 
+bool HasTable(sqlite3* handle, const std::string& path, const char* table) {
+  Statement stmt(handle, path,
+                 "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?1 COLLATE NOCASE");
+  stmt.BindText(1, table);
+  return stmt.Step();
+}
+
+bool HasColumn(sqlite3* handle, const std::string& path, const char* table, const char* column) {
+  Statement stmt(handle, path, Msg("PRAGMA table_info(\"", table, "\")"));
+  while (stmt.Step())
+    if (ToLower(stmt.Text(1)) == column) return true;
+  return false;
+}
+
 }  // namespace
+
+ColmapSchema DetectColmapSchema(sqlite3* handle, const std::string& path) {
+  ColmapSchema schema;
+  {
+    Statement stmt(handle, path, "PRAGMA user_version");
+    if (stmt.Step()) schema.user_version = stmt.Int64(0);
+  }
+  // Newest first: a newer COLMAP that opens an older database adds its tables and columns
+  // (4.x: rigs, frames, descriptors.type DEFAULT 0) and leaves the old ones in place.
+  auto tables = [&](std::initializer_list<const char*> names) {
+    std::string found;
+    for (const char* n : names)
+      if (HasTable(handle, path, n)) found += (found.empty() ? "" : ", ") + std::string(n);
+    return found;
+  };
+  const bool has_images = HasTable(handle, path, "images");
+  if (HasTable(handle, path, "descriptors") && HasColumn(handle, path, "descriptors", "type")) {
+    schema.version = "COLMAP 4.x";
+    schema.evidence = "column descriptors.type";
+  } else if (const std::string rigs = tables({"rigs", "rig_sensors", "frames", "frame_data"});
+             !rigs.empty()) {
+    schema.version = "COLMAP 3.12 or a later 3.x";
+    schema.evidence = "tables " + rigs;
+  } else if (HasTable(handle, path, "pose_priors") ||
+             (has_images && !HasColumn(handle, path, "images", "prior_qw"))) {
+    schema.version = "COLMAP 3.10 or 3.11";
+    schema.evidence = HasTable(handle, path, "pose_priors") ? "table pose_priors"
+                                                             : "images without prior_qw";
+  } else {
+    schema.version = schema.user_version > 0 && schema.user_version < 3800
+                         ? "COLMAP 3.x before 3.8"  // upgraded as 3.8's UpdateSchema does
+                         : "COLMAP 3.8";
+    schema.evidence = has_images ? "images.prior_*, no pose_priors, rigs or frames"
+                                 : "no COLMAP tables yet";
+    schema.writable = true;
+  }
+  if (schema.user_version != 0) schema.evidence += Msg("; user_version ", schema.user_version);
+  return schema;
+}
 
 pair_t ImagePairToPairId(image_t image_id1, image_t image_id2) {
   if (image_id1 > image_id2) std::swap(image_id1, image_id2);
@@ -421,6 +474,12 @@ std::unique_ptr<Database> Database::Open(const std::string& path) {
                ": is read-only (no write permission?)");
 
   // Validate everything before the first write, so a foreign database stays untouched.
+  const ColmapSchema schema = DetectColmapSchema(handle, path);
+  HDDNET_CHECK(schema.writable, "Database ", path, ": a ", schema.version, " database (",
+               schema.evidence, "). hddnet_colmap reads and writes the COLMAP 3.8 schema only "
+               "(Debian's colmap); refusing to open it, the file was not modified. Write the "
+               "features into a new database: COLMAP 3.10 and later open a 3.8 database and "
+               "upgrade it in place.");
   bool had_colmap_tables = false;
   std::vector<std::string> alters;
   for (const TableSpec& spec : TableSpecs()) {

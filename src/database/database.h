@@ -54,6 +54,18 @@ using pair_t = uint64_t;
 constexpr uint64_t kMaxNumImages = 2147483647;
 
 // COLMAP 3.8's formula: the smaller id first.
+// The COLMAP version whose schema a database has, told from its tables and columns
+// (newest first: 4.x descriptors.type; 3.12+ rigs / frames; 3.10+ pose_priors or images
+// without prior_*), never from blob sizes. Only 3.8's (and older 3.x, which 3.8 upgrades)
+// is writable here.
+struct ColmapSchema {
+  std::string version;   // e.g. "COLMAP 3.8", "COLMAP 4.x"
+  std::string evidence;  // what told it, e.g. "column descriptors.type; user_version 4030000"
+  int64_t user_version = 0;
+  bool writable = false;
+};
+ColmapSchema DetectColmapSchema(sqlite3* handle, const std::string& path);
+
 pair_t ImagePairToPairId(image_t image_id1, image_t image_id2);
 // Inverse of ImagePairToPairId: *image_id1 < *image_id2.
 void PairIdToImagePair(pair_t pair_id, image_t* image_id1, image_t* image_id2);

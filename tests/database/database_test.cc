@@ -745,6 +745,147 @@ TEST(Database, RejectsIncompatibleColmapTablesWithoutTouchingTheFile) {
   }
 }
 
+// The tables each newer COLMAP creates (its database DDL, trimmed to the columns that tell
+// versions apart; ../shared/docs/colmap-integration.md and colmap/colmap's database code).
+namespace ddl {
+const char* const kCameras =
+    "CREATE TABLE cameras (camera_id INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, model "
+    "INTEGER NOT NULL, width INTEGER NOT NULL, height INTEGER NOT NULL, params BLOB, "
+    "prior_focal_length INTEGER NOT NULL);";
+const char* const kImagesNoPriors =
+    "CREATE TABLE images (image_id INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, name TEXT NOT "
+    "NULL UNIQUE, camera_id INTEGER NOT NULL, FOREIGN KEY(camera_id) REFERENCES "
+    "cameras(camera_id)); CREATE UNIQUE INDEX index_name ON images(name);";
+const char* const kRest =
+    "CREATE TABLE keypoints (image_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT NULL, "
+    "cols INTEGER NOT NULL, data BLOB);"
+    "CREATE TABLE matches (pair_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT NULL, cols "
+    "INTEGER NOT NULL, data BLOB);"
+    "CREATE TABLE two_view_geometries (pair_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT "
+    "NULL, cols INTEGER NOT NULL, data BLOB, config INTEGER NOT NULL, F BLOB, E BLOB, H BLOB, "
+    "qvec BLOB, tvec BLOB);";
+const char* const kDescriptors38 =
+    "CREATE TABLE descriptors (image_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT NULL, "
+    "cols INTEGER NOT NULL, data BLOB);";
+const char* const kPosePriors310 =
+    "CREATE TABLE pose_priors (image_id INTEGER PRIMARY KEY NOT NULL, position BLOB, "
+    "coordinate_system INTEGER NOT NULL, position_covariance BLOB);";
+const char* const kRigsFrames =
+    "CREATE TABLE rigs (rig_id INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, ref_sensor_id "
+    "INTEGER NOT NULL, ref_sensor_type INTEGER NOT NULL);"
+    "CREATE TABLE rig_sensors (rig_id INTEGER NOT NULL, sensor_id INTEGER NOT NULL, "
+    "sensor_type INTEGER NOT NULL, sensor_from_rig BLOB);"
+    "CREATE TABLE frames (frame_id INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, rig_id INTEGER "
+    "NOT NULL);"
+    "CREATE TABLE frame_data (frame_id INTEGER NOT NULL, data_id INTEGER NOT NULL, sensor_id "
+    "INTEGER NOT NULL, sensor_type INTEGER NOT NULL);";
+const char* const kDescriptors40 =
+    "CREATE TABLE descriptors (image_id INTEGER PRIMARY KEY NOT NULL, type INTEGER NOT NULL, "
+    "rows INTEGER NOT NULL, cols INTEGER NOT NULL, data BLOB);";
+const char* const kPosePriors40 =
+    "CREATE TABLE pose_priors (pose_prior_id INTEGER PRIMARY KEY NOT NULL, corr_data_id "
+    "INTEGER NOT NULL, corr_sensor_id INTEGER NOT NULL, corr_sensor_type INTEGER NOT NULL, "
+    "position BLOB, position_covariance BLOB, gravity BLOB, coordinate_system INTEGER NOT "
+    "NULL);";
+}  // namespace ddl
+
+TEST(Database, NamesNewerColmapSchemasAndRefusesThemUntouched) {
+  const std::string dir = TestDir();
+  struct Case {
+    std::string ddl;
+    const char* version;
+  };
+  using namespace ddl;
+  const std::string v310 = std::string(kCameras) + kImagesNoPriors + kRest + kDescriptors38 +
+                           kPosePriors310 + "PRAGMA user_version = 3900;";
+  const Case cases[] = {
+      {v310, "COLMAP 3.10 or 3.11"},
+      {v310 + kRigsFrames, "COLMAP 3.12 or a later 3.x"},
+      {std::string(kRigsFrames) + kCameras + kImagesNoPriors + kPosePriors40 + kRest +
+           kDescriptors40 + "PRAGMA user_version = 4030000;",
+       "COLMAP 4.x"},
+  };
+  int n = 0;
+  for (const Case& c : cases) {
+    const std::string path = dir + "/v" + std::to_string(n++) + ".db";
+    {
+      RawDb raw(path);
+      raw.Exec(c.ddl);
+      raw.Exec("INSERT INTO cameras VALUES (1, 1, 640, 480, NULL, 0);"
+               "INSERT INTO images (image_id, name, camera_id) VALUES (1, 'a.jpg', 1)");
+    }
+    {
+      sqlite3* h = nullptr;
+      ASSERT_EQ(sqlite3_open_v2(path.c_str(), &h, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+      const ColmapSchema schema = DetectColmapSchema(h, path);
+      sqlite3_close_v2(h);
+      EXPECT_EQ(schema.version, c.version);
+      EXPECT_FALSE(schema.writable) << c.version;
+    }
+    const std::string before = ReadFileToString(path);
+    try {
+      Database::Open(path);
+      ADD_FAILURE() << c.version << ": opened";
+    } catch (const Error& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find(path), std::string::npos) << what;
+      EXPECT_NE(what.find(c.version), std::string::npos) << what;
+      EXPECT_NE(what.find("not modified"), std::string::npos) << what;
+    }
+    EXPECT_EQ(ReadFileToString(path), before) << c.version;
+  }
+}
+
+// A COLMAP 4 that opened a 3.8 database added empty rig / frame tables and
+// descriptors.type NOT NULL DEFAULT 0 (= SIFT): a float row written as 3.8 would now
+// claim to be SIFT, so that database is refused too, not written as 3.8.
+TEST(Database, RefusesA38DatabaseThatColmap4HasUpgraded) {
+  const std::string path = TestDir() + "/upgraded.db";
+  Database::Open(path);  // our own 3.8 database
+  {
+    RawDb raw(path);
+    raw.Exec(std::string(ddl::kRigsFrames) +
+             "ALTER TABLE descriptors ADD COLUMN type INTEGER NOT NULL DEFAULT 0;"
+             "PRAGMA user_version = 4030000;");
+  }
+  const std::string before = ReadFileToString(path);
+  try {
+    Database::Open(path);
+    ADD_FAILURE() << "opened";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("COLMAP 4.x database (column descriptors.type; user_version "
+                                         "4030000)"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_EQ(ReadFileToString(path), before);
+}
+
+TEST(Database, Detects38AndOlderSchemasAsWritable) {
+  const std::string dir = TestDir();
+  const std::string fresh = dir + "/fresh.db";
+  Database::Open(fresh);
+  // COLMAP 3.4's layout (the 2019 Aachen database.db): no F/E/H/qvec/tvec, user_version 3400.
+  const std::string old = dir + "/v34.db";
+  {
+    RawDb raw(old);
+    raw.Exec("CREATE TABLE two_view_geometries (pair_id INTEGER PRIMARY KEY NOT NULL, rows "
+             "INTEGER NOT NULL, cols INTEGER NOT NULL, data BLOB, config INTEGER NOT NULL);"
+             "PRAGMA user_version = 3400;");
+  }
+  for (const auto& [path, version] : {std::pair<std::string, std::string>{fresh, "COLMAP 3.8"},
+                                      {old, "COLMAP 3.x before 3.8"}}) {
+    sqlite3* h = nullptr;
+    ASSERT_EQ(sqlite3_open_v2(path.c_str(), &h, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+    const ColmapSchema schema = DetectColmapSchema(h, path);
+    sqlite3_close_v2(h);
+    EXPECT_EQ(schema.version, version);
+    EXPECT_TRUE(schema.writable) << version;
+  }
+  auto db = Database::Open(old);  // upgraded as COLMAP 3.8 does (columns added)
+  EXPECT_EQ(db->NumImages(), 0u);
+}
+
 TEST(Database, PreservesForeignTablesAndRows) {
   const std::string path = TestDir() + "/user.db";
   {
