@@ -71,6 +71,9 @@ FeatureMatchingSummary MatchImagePairs(const FeatureMatchingOptions& options,
   const auto lock = DatabaseWriteLock::Acquire(options.database_path, "matcher",
                                                options.wait_for_lock, log, stop);
   auto db = Database::Open(options.database_path);
+  // Before matching, not after it: the verifier is Debian's COLMAP 3.8.
+  if (!options.skip_geometric_verification)
+    CheckDatabaseForColmap38(options.database_path, "matches_importer");
 
   // Check every image before writing anything: HDD-Net descriptors of one dimension.
   std::unordered_map<image_t, std::string> names;

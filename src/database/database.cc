@@ -409,15 +409,18 @@ ColmapSchema DetectColmapSchema(sqlite3* handle, const std::string& path) {
     return found;
   };
   const bool has_images = HasTable(handle, path, "images");
-  if (HasTable(handle, path, "descriptors") && HasColumn(handle, path, "descriptors", "type")) {
+  const std::string rigs = tables({"rigs", "rig_sensors", "frames", "frame_data"});
+  schema.images_have_priors = !has_images || HasColumn(handle, path, "images", "prior_qw");
+  schema.has_frames = !rigs.empty();
+  schema.descriptors_have_type =
+      HasTable(handle, path, "descriptors") && HasColumn(handle, path, "descriptors", "type");
+  if (schema.descriptors_have_type) {
     schema.version = "COLMAP 4.x";
     schema.evidence = "column descriptors.type";
-  } else if (const std::string rigs = tables({"rigs", "rig_sensors", "frames", "frame_data"});
-             !rigs.empty()) {
+  } else if (schema.has_frames) {
     schema.version = "COLMAP 3.12 or a later 3.x";
     schema.evidence = "tables " + rigs;
-  } else if (HasTable(handle, path, "pose_priors") ||
-             (has_images && !HasColumn(handle, path, "images", "prior_qw"))) {
+  } else if (HasTable(handle, path, "pose_priors") || !schema.images_have_priors) {
     schema.version = "COLMAP 3.10 or 3.11";
     schema.evidence = HasTable(handle, path, "pose_priors") ? "table pose_priors"
                                                              : "images without prior_qw";
@@ -427,10 +430,35 @@ ColmapSchema DetectColmapSchema(sqlite3* handle, const std::string& path) {
                          : "COLMAP 3.8";
     schema.evidence = has_images ? "images.prior_*, no pose_priors, rigs or frames"
                                  : "no COLMAP tables yet";
-    schema.writable = true;
   }
   if (schema.user_version != 0) schema.evidence += Msg("; user_version ", schema.user_version);
   return schema;
+}
+
+bool ColmapSchema::Is38Layout() const {
+  return images_have_priors && !has_frames && !descriptors_have_type;
+}
+
+void CheckDatabaseForColmap38(const std::string& path, const std::string& command) {
+  sqlite3* handle = nullptr;
+  if (sqlite3_open_v2(path.c_str(), &handle, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
+    sqlite3_close_v2(handle);
+    return;  // the command itself reports a missing or unreadable database
+  }
+  ColmapSchema schema;
+  try {
+    schema = DetectColmapSchema(handle, path);
+  } catch (...) {
+    sqlite3_close_v2(handle);
+    throw;
+  }
+  sqlite3_close_v2(handle);
+  HDDNET_CHECK(schema.Is38Layout(), "Database ", path, " has the ", schema.version,
+               " schema (", schema.evidence, "): not running '", command,
+               "' of COLMAP 3.8 on it, which would rewrite its schema version and misread its "
+               "images. Run that step with your newer COLMAP instead (matchers: "
+               "--skip_geometric_verification 1, then its matches_importer --match_type "
+               "pairs).");
 }
 
 pair_t ImagePairToPairId(image_t image_id1, image_t image_id2) {
@@ -475,11 +503,14 @@ std::unique_ptr<Database> Database::Open(const std::string& path) {
 
   // Validate everything before the first write, so a foreign database stays untouched.
   const ColmapSchema schema = DetectColmapSchema(handle, path);
-  HDDNET_CHECK(schema.writable, "Database ", path, ": a ", schema.version, " database (",
-               schema.evidence, "). hddnet_colmap reads and writes the COLMAP 3.8 schema only "
-               "(Debian's colmap); refusing to open it, the file was not modified. Write the "
-               "features into a new database: COLMAP 3.10 and later open a 3.8 database and "
-               "upgrade it in place.");
+  database->schema_ = schema;
+  // Columns a newer layout does not have, or has and we fill (see ColmapSchema).
+  auto layout_skips = [&](const TableSpec& spec, const std::string& column) {
+    if (std::string(spec.name) == "images" && !schema.images_have_priors)
+      return column.rfind("prior_", 0) == 0;
+    return std::string(spec.name) == "descriptors" && schema.descriptors_have_type &&
+           column == "type";
+  };
   bool had_colmap_tables = false;
   std::vector<std::string> alters;
   for (const TableSpec& spec : TableSpecs()) {
@@ -516,6 +547,7 @@ std::unique_ptr<Database> Database::Open(const std::string& path) {
       return nullptr;
     };
     for (const ColumnSpec& col : spec.columns) {
+      if (layout_skips(spec, col.name)) continue;
       const Column* c = find(col.name);
       if (c == nullptr) {
         HDDNET_CHECK(col.optional, bad, "column '", col.name,
@@ -536,6 +568,7 @@ std::unique_ptr<Database> Database::Open(const std::string& path) {
     for (const auto& c : columns) {
       bool known = false;
       for (const ColumnSpec& col : spec.columns) known |= ToLower(col.name) == c.first;
+      known |= layout_skips(spec, c.first);
       HDDNET_CHECK(known || !c.second.notnull || c.second.has_default, bad, "unknown column '",
                    c.first, "' is NOT NULL without a default (a newer COLMAP's schema?)",
                    untouched);
@@ -750,13 +783,20 @@ constexpr const char* kImageColumns =
     "image_id, name, camera_id, prior_qw, prior_qx, prior_qy, prior_qz, prior_tx, prior_ty, "
     "prior_tz";
 
-ImageRecord ReadImageRow(const Statement& stmt) {
+// The columns to read: 3.10+ images have no priors (they stay NaN).
+std::string ImageColumns(const ColmapSchema& schema) {
+  return schema.images_have_priors ? kImageColumns : "image_id, name, camera_id";
+}
+
+ImageRecord ReadImageRow(const Statement& stmt, const ColmapSchema& schema) {
   ImageRecord image;
   image.image_id = static_cast<image_t>(stmt.Int64(0));
   image.name = stmt.Text(1);
   image.camera_id = static_cast<camera_t>(stmt.Int64(2));
-  for (int i = 0; i < 4; ++i) image.prior_q[i] = stmt.Double(3 + i);
-  for (int i = 0; i < 3; ++i) image.prior_t[i] = stmt.Double(7 + i);
+  if (schema.images_have_priors) {
+    for (int i = 0; i < 4; ++i) image.prior_q[i] = stmt.Double(3 + i);
+    for (int i = 0; i < 3; ++i) image.prior_t[i] = stmt.Double(7 + i);
+  }
   return image;
 }
 
@@ -774,9 +814,27 @@ image_t Database::WriteImage(const ImageRecord& image, bool use_image_id) {
     HDDNET_CHECK(!ExistsImage(image.image_id), "Database ", path_, ": image id ",
                  image.image_id, " already exists");
   }
+  const bool priors = schema_.images_have_priors;
+  if (!priors) {
+    bool any = false;
+    for (double v : image.prior_q) any |= !std::isnan(v);
+    for (double v : image.prior_t) any |= !std::isnan(v);
+    HDDNET_CHECK(!any, "Database ", path_, ": image '", image.name, "' has a pose prior, but ",
+                 schema_.version, " keeps priors in pose_priors, which hddnet does not write");
+  }
+  // Written before the image: an image whose frame is missing would fail COLMAP's checks,
+  // and both land in the caller's transaction or in neither.
+  auto any_rows = [&](const char* table) {
+    return Statement(db_, path_, Msg("SELECT 1 FROM ", table, " LIMIT 1")).Step();
+  };
+  const bool frame = schema_.has_frames && (any_rows("frames") || !any_rows("images"));
+  std::optional<Transaction> transaction;
+  if (frame) transaction.emplace(this);
   Statement stmt(db_, path_,
-                 Msg("INSERT INTO images(", kImageColumns,
-                     ") VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"));
+                 priors ? Msg("INSERT INTO images(", kImageColumns,
+                              ") VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)")
+                        : std::string("INSERT INTO images(image_id, name, camera_id) "
+                                      "VALUES(?1, ?2, ?3)"));
   if (use_image_id) {
     stmt.BindInt64(1, image.image_id);
   } else {
@@ -784,30 +842,74 @@ image_t Database::WriteImage(const ImageRecord& image, bool use_image_id) {
   }
   stmt.BindText(2, image.name);
   stmt.BindInt64(3, image.camera_id);
-  for (int i = 0; i < 4; ++i) stmt.BindDouble(4 + i, image.prior_q[i]);
-  for (int i = 0; i < 3; ++i) stmt.BindDouble(8 + i, image.prior_t[i]);
+  if (priors) {
+    for (int i = 0; i < 4; ++i) stmt.BindDouble(4 + i, image.prior_q[i]);
+    for (int i = 0; i < 3; ++i) stmt.BindDouble(8 + i, image.prior_t[i]);
+  }
   stmt.Step();
-  return static_cast<image_t>(sqlite3_last_insert_rowid(db_));
+  const image_t image_id = static_cast<image_t>(sqlite3_last_insert_rowid(db_));
+  if (frame) {
+    WriteFrameForImage(image_id, image.camera_id);
+    transaction->Commit();
+  }
+  return image_id;
+}
+
+void Database::WriteFrameForImage(image_t image_id, camera_t camera_id) {
+  // COLMAP's SensorType::CAMERA; a camera's rig has it as reference sensor (or as one of
+  // its rig_sensors, when a user grouped cameras with rig_configurator).
+  constexpr int kCameraSensor = 0;
+  int64_t rig_id = -1;
+  {
+    Statement stmt(db_, path_,
+                   "SELECT rig_id FROM rigs WHERE ref_sensor_id = ?1 AND ref_sensor_type = ?2 "
+                   "UNION ALL SELECT rig_id FROM rig_sensors WHERE sensor_id = ?1 AND "
+                   "sensor_type = ?2 LIMIT 1");
+    stmt.BindInt64(1, camera_id);
+    stmt.BindInt64(2, kCameraSensor);
+    if (stmt.Step()) rig_id = stmt.Int64(0);
+  }
+  if (rig_id < 0) {
+    Statement stmt(db_, path_, "INSERT INTO rigs(ref_sensor_id, ref_sensor_type) VALUES(?1, ?2)");
+    stmt.BindInt64(1, camera_id);
+    stmt.BindInt64(2, kCameraSensor);
+    stmt.Step();
+    rig_id = sqlite3_last_insert_rowid(db_);
+  }
+  {
+    Statement stmt(db_, path_, "INSERT INTO frames(rig_id) VALUES(?1)");
+    stmt.BindInt64(1, rig_id);
+    stmt.Step();
+  }
+  const int64_t frame_id = sqlite3_last_insert_rowid(db_);
+  Statement stmt(db_, path_,
+                 "INSERT INTO frame_data(frame_id, data_id, sensor_id, sensor_type) "
+                 "VALUES(?1, ?2, ?3, ?4)");
+  stmt.BindInt64(1, frame_id);
+  stmt.BindInt64(2, image_id);
+  stmt.BindInt64(3, camera_id);
+  stmt.BindInt64(4, kCameraSensor);
+  stmt.Step();
 }
 
 std::optional<ImageRecord> Database::ReadImage(image_t image_id) const {
-  Statement stmt(db_, path_, Msg("SELECT ", kImageColumns, " FROM images WHERE image_id = ?1"));
+  Statement stmt(db_, path_, Msg("SELECT ", ImageColumns(schema_), " FROM images WHERE image_id = ?1"));
   stmt.BindInt64(1, image_id);
   if (!stmt.Step()) return std::nullopt;
-  return ReadImageRow(stmt);
+  return ReadImageRow(stmt, schema_);
 }
 
 std::optional<ImageRecord> Database::ReadImageWithName(const std::string& name) const {
-  Statement stmt(db_, path_, Msg("SELECT ", kImageColumns, " FROM images WHERE name = ?1"));
+  Statement stmt(db_, path_, Msg("SELECT ", ImageColumns(schema_), " FROM images WHERE name = ?1"));
   stmt.BindText(1, name);
   if (!stmt.Step()) return std::nullopt;
-  return ReadImageRow(stmt);
+  return ReadImageRow(stmt, schema_);
 }
 
 std::vector<ImageRecord> Database::ReadAllImages() const {
-  Statement stmt(db_, path_, Msg("SELECT ", kImageColumns, " FROM images ORDER BY image_id"));
+  Statement stmt(db_, path_, Msg("SELECT ", ImageColumns(schema_), " FROM images ORDER BY image_id"));
   std::vector<ImageRecord> images;
-  while (stmt.Step()) images.push_back(ReadImageRow(stmt));
+  while (stmt.Step()) images.push_back(ReadImageRow(stmt, schema_));
   return images;
 }
 
@@ -906,23 +1008,40 @@ void Database::WriteDescriptors(image_t image_id, const FeatureDescriptors& desc
                ": cannot write descriptors of image ", image_id, ", which does not exist");
   HDDNET_CHECK(!ExistsDescriptors(image_id), "Database ", path_, ": image ", image_id,
                " already has descriptors (delete its features first)");
+  const bool typed = schema_.descriptors_have_type;
   Statement stmt(db_, path_,
-                 "INSERT INTO descriptors(image_id, rows, cols, data) VALUES(?1, ?2, ?3, ?4)");
+                 typed ? "INSERT INTO descriptors(image_id, rows, cols, data, type) "
+                         "VALUES(?1, ?2, ?3, ?4, ?5)"
+                       : "INSERT INTO descriptors(image_id, rows, cols, data) VALUES(?1, ?2, ?3, ?4)");
   stmt.BindInt64(1, image_id);
   stmt.BindInt64(2, descriptors.rows());
-  stmt.BindInt64(3, descriptors.cols());
+  // COLMAP 4 counts a float descriptor's columns in bytes (FeatureDescriptorsFloat).
+  stmt.BindInt64(3, descriptors.cols() * (typed ? int64_t{sizeof(float)} : 1));
   // Row-major storage is exactly COLMAP's blob layout.
   stmt.BindBlob(4, descriptors.data(), static_cast<size_t>(descriptors.size()) * sizeof(float));
+  if (typed) stmt.BindInt64(5, kColmap4UndefinedDescriptorType);
   stmt.Step();
 }
 
 FeatureDescriptors Database::ReadDescriptorsFloat(image_t image_id) const {
-  Statement stmt(db_, path_, "SELECT rows, cols, data FROM descriptors WHERE image_id = ?1");
+  const bool typed = schema_.descriptors_have_type;
+  Statement stmt(db_, path_,
+                 typed ? "SELECT rows, cols, data, type FROM descriptors WHERE image_id = ?1"
+                       : "SELECT rows, cols, data FROM descriptors WHERE image_id = ?1");
   stmt.BindInt64(1, image_id);
   HDDNET_CHECK(stmt.Step(), "Database ", path_, ": image ", image_id, " has no descriptors");
   const int64_t rows = stmt.Int64(0);
-  const int64_t cols = stmt.Int64(1);
+  int64_t cols = stmt.Int64(1);
   const auto blob = stmt.Blob(2);
+  if (typed) {
+    HDDNET_CHECK(stmt.Int64(3) == kColmap4UndefinedDescriptorType, "Database ", path_,
+                 ": descriptors of image ", image_id, " are of COLMAP descriptor type ",
+                 stmt.Int64(3), " (0 = SIFT, 1-2 = ALIKED), not hddnet's (",
+                 kColmap4UndefinedDescriptorType, ")");
+    HDDNET_CHECK(cols % sizeof(float) == 0, "Database ", path_, ": descriptors of image ",
+                 image_id, " have ", cols, " byte columns, not a whole number of floats");
+    cols /= sizeof(float);
+  }
   HDDNET_CHECK(rows >= 0 && cols >= 0, "Database ", path_, ": descriptors of image ", image_id,
                " have a negative size");
   const size_t num_values = static_cast<size_t>(rows) * static_cast<size_t>(cols);

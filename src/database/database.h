@@ -56,15 +56,33 @@ constexpr uint64_t kMaxNumImages = 2147483647;
 // COLMAP 3.8's formula: the smaller id first.
 // The COLMAP version whose schema a database has, told from its tables and columns
 // (newest first: 4.x descriptors.type; 3.12+ rigs / frames; 3.10+ pose_priors or images
-// without prior_*), never from blob sizes. Only 3.8's (and older 3.x, which 3.8 upgrades)
-// is writable here.
+// without prior_*), never from blob sizes, and the layout differences writes follow:
+// - images.prior_* (3.8 and older) or none (3.10+: pose priors cannot be written there);
+// - rigs / frames (3.12+): each new image gets a frame (frame_data links it) in a
+//   one-camera rig, as COLMAP 4's extractor writes them, unless the database has images
+//   but no frames at all (a 3.8 database COLMAP 4 upgraded): COLMAP then makes them in
+//   memory for every image, and a partial set would fail its check;
+// - descriptors.type (4.x): our float32 N x D rows are stored as COLMAP 4 stores float
+//   descriptors, cols = 4 D bytes, with type kColmap4UndefinedDescriptorType (-1), so a
+//   COLMAP command that needs SIFT or ALIKED descriptors refuses them instead of
+//   misreading them.
 struct ColmapSchema {
   std::string version;   // e.g. "COLMAP 3.8", "COLMAP 4.x"
   std::string evidence;  // what told it, e.g. "column descriptors.type; user_version 4030000"
   int64_t user_version = 0;
-  bool writable = false;
+  bool images_have_priors = true;
+  bool has_frames = false;
+  bool descriptors_have_type = false;
+  bool Is38Layout() const;  // what COLMAP 3.8 itself reads and writes
 };
 ColmapSchema DetectColmapSchema(sqlite3* handle, const std::string& path);
+// Before running a COLMAP 3.8 executable (`command`, e.g. "matches_importer") on a database:
+// throws Error naming the schema found unless it is 3.8's. 3.8 would rewrite a newer
+// database's user_version and read its images with columns that are not there.
+void CheckDatabaseForColmap38(const std::string& path, const std::string& command);
+// COLMAP 4's FeatureExtractorType::UNDEFINED: HDD-Net is none of its types (SIFT = 0,
+// ALIKED_N16ROT = 1, ...).
+constexpr int kColmap4UndefinedDescriptorType = -1;
 
 pair_t ImagePairToPairId(image_t image_id1, image_t image_id2);
 // Inverse of ImagePairToPairId: *image_id1 < *image_id2.
@@ -215,6 +233,8 @@ class Database {
   void ClearMatches();
   void ClearTwoViewGeometries();
 
+  const ColmapSchema& schema() const { return schema_; }
+
   size_t NumCameras() const;
   size_t NumImages() const;
   size_t NumKeypointsRows() const;
@@ -231,9 +251,13 @@ class Database {
   size_t CountRows(const char* table) const;
   bool ExistsRow(const char* table, const char* key_column, int64_t key) const;
 
+  // Frame and rig rows for a new image (3.12+ layouts), see ColmapSchema.
+  void WriteFrameForImage(image_t image_id, camera_t camera_id);
+
   std::string path_;
   sqlite3* db_ = nullptr;
   int transaction_depth_ = 0;
+  ColmapSchema schema_;
 };
 
 }  // namespace hddnet

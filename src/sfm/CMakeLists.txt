@@ -6,4 +6,4 @@ add_library(hddnet_sfm STATIC
   model_analyzer.cc)
 target_include_directories(hddnet_sfm PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_compile_options(hddnet_sfm PRIVATE ${HDDNET_WARNINGS})
-target_link_libraries(hddnet_sfm PUBLIC hddnet_util)
+target_link_libraries(hddnet_sfm PUBLIC hddnet_util PRIVATE hddnet_database)

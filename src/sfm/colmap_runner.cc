@@ -1,5 +1,7 @@
 #include "sfm/colmap_runner.h"
 
+#include "database/database.h"
+
 #include <fcntl.h>
 #include <sys/prctl.h>
 #include <sys/stat.h>
@@ -137,6 +139,9 @@ std::string TailOfFile(const std::string& path, int max_lines) {
 
 void RunColmap(const std::string& executable, const std::vector<std::string>& args,
                const std::string& log_path) {
+  // The COLMAP this project drives is Debian's 3.8: never on a newer database.
+  for (size_t i = 0; i + 1 < args.size(); ++i)
+    if (args[i] == "--database_path") CheckDatabaseForColmap38(args[i + 1], args.at(0));
   const int code = RunProcess(executable, args, log_path);
   if (code != 0) {
     throw Error(Msg("command failed (exit status ", code, "): ",

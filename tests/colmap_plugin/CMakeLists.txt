@@ -8,7 +8,7 @@ add_dependencies(colmap_plugin_test hddnet_colmap)
 # The matcher and sfm commands (colmap_plugin/matcher_commands.cc, sfm_commands.cc).
 hddnet_add_test(colmap_plugin_matcher_test
   matcher_commands_test.cc
-  LIBS hddnet_database hddnet_util)
+  LIBS hddnet_database hddnet_util SQLite::SQLite3)
 add_dependencies(colmap_plugin_matcher_test hddnet_colmap)
 target_include_directories(colmap_plugin_matcher_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 

@@ -11,6 +11,9 @@
 #include "testing/run_command.h"
 #include "util/misc.h"
 #include "testing/colmap.h"
+#include "testing/colmap_schemas.h"
+
+#include <sqlite3.h>
 
 namespace hddnet {
 namespace {
@@ -100,6 +103,47 @@ TEST(MatcherCommands, MatchesAndReportsMissingNames) {
 }
 
 // A tiny COLMAP text model: 3 cameras seeing 4 points; its own images.txt as ground truth.
+// A database COLMAP 4 created: the extractor writes into it in COLMAP 4's layout, the
+// matchers match, and Debian's COLMAP 3.8 is not run on it for verification.
+TEST(MatcherCommands, ExtractsAndMatchesIntoAColmap4Database) {
+  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "matcher_commands_colmap4";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  auto r = RunHddnetColmap("generate_scene --type homography --num_images 2 --width 320 "
+                           "--height 240 --output_path " + (dir / "images").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string db_path = (dir / "colmap4.db").string();
+  {
+    sqlite3* h = nullptr;
+    ASSERT_EQ(sqlite3_open(db_path.c_str(), &h), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(h, testing::ColmapDdl40().c_str(), nullptr, nullptr, nullptr), SQLITE_OK);
+    sqlite3_close(h);
+  }
+  r = RunHddnetColmap("feature_extractor --database_path " + db_path + " --image_path " +
+                      (dir / "images").string() + " --HDDNetExtraction.max_num_features 300 "
+                      "--HDDNetExtraction.num_threads 2");
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = RunHddnetColmap("exhaustive_matcher --database_path " + db_path);
+  EXPECT_NE(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("COLMAP 4.x"), std::string::npos) << r.out;
+  {
+    auto db = Database::Open(db_path);
+    EXPECT_EQ(db->schema().version, "COLMAP 4.x");
+    ASSERT_EQ(db->NumImages(), 2u);
+    EXPECT_EQ(db->NumMatchesRows(), 0u);  // refused before matching
+    for (const auto& image : db->ReadAllImages())
+      EXPECT_EQ(db->ReadDescriptorsFloat(image.image_id).cols(), 128) << image.name;
+  }
+  r = RunHddnetColmap("exhaustive_matcher --database_path " + db_path +
+                      " --skip_geometric_verification 1");
+  EXPECT_EQ(r.code, 0) << r.out;
+  auto db = Database::Open(db_path);
+  const auto images = db->ReadAllImages();
+  ASSERT_EQ(images.size(), 2u);
+  // Two views of one texture by a homography: plenty of matches.
+  EXPECT_GT(db->ReadMatches(images[0].image_id, images[1].image_id).size(), 50u);
+}
+
 TEST(SfmCommands, ModelAnalyzerTextJsonAndPoseErrors) {
   if (!HaveColmap()) GTEST_SKIP() << "colmap not found";
   const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "sfm_commands" / "model";

@@ -1,4 +1,5 @@
 #include "database/database.h"
+#include "testing/colmap_schemas.h"
 #include "testing/error_text.h"
 
 #include <gtest/gtest.h>
@@ -716,13 +717,11 @@ TEST(Database, RejectsIncompatibleColmapTablesWithoutTouchingTheFile) {
                      "cols INTEGER, data REAL)"},
       {"not a rowid key", "CREATE TABLE matches (pair_id TEXT PRIMARY KEY, rows INTEGER, "
                           "cols INTEGER, data BLOB)"},
-      // COLMAP 4.0 added descriptors.type INTEGER NOT NULL: our INSERTs would fail.
-      {"newer colmap", "CREATE TABLE descriptors (image_id INTEGER PRIMARY KEY NOT NULL, "
-                       "rows INTEGER NOT NULL, cols INTEGER NOT NULL, data BLOB, "
-                       "type INTEGER NOT NULL)"},
-      // COLMAP 3.10 dropped the pose priors from images.
-      {"no priors", "CREATE TABLE images (image_id INTEGER PRIMARY KEY, name TEXT, "
-                    "camera_id INTEGER)"},
+      // A future COLMAP's column that our INSERTs could not fill (4.x's descriptors.type
+      // is known and written: TellsColmapSchemasApart).
+      {"future column", "CREATE TABLE keypoints (image_id INTEGER PRIMARY KEY NOT NULL, "
+                        "rows INTEGER NOT NULL, cols INTEGER NOT NULL, data BLOB, "
+                        "sensor INTEGER NOT NULL)"},
       {"a view", "CREATE TABLE t (x); CREATE VIEW cameras AS SELECT * FROM t"},
   };
   int n = 0;
@@ -745,145 +744,176 @@ TEST(Database, RejectsIncompatibleColmapTablesWithoutTouchingTheFile) {
   }
 }
 
-// The tables each newer COLMAP creates (its database DDL, trimmed to the columns that tell
-// versions apart; ../shared/docs/colmap-integration.md and colmap/colmap's database code).
-namespace ddl {
-const char* const kCameras =
-    "CREATE TABLE cameras (camera_id INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, model "
-    "INTEGER NOT NULL, width INTEGER NOT NULL, height INTEGER NOT NULL, params BLOB, "
-    "prior_focal_length INTEGER NOT NULL);";
-const char* const kImagesNoPriors =
-    "CREATE TABLE images (image_id INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, name TEXT NOT "
-    "NULL UNIQUE, camera_id INTEGER NOT NULL, FOREIGN KEY(camera_id) REFERENCES "
-    "cameras(camera_id)); CREATE UNIQUE INDEX index_name ON images(name);";
-const char* const kRest =
-    "CREATE TABLE keypoints (image_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT NULL, "
-    "cols INTEGER NOT NULL, data BLOB);"
-    "CREATE TABLE matches (pair_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT NULL, cols "
-    "INTEGER NOT NULL, data BLOB);"
-    "CREATE TABLE two_view_geometries (pair_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT "
-    "NULL, cols INTEGER NOT NULL, data BLOB, config INTEGER NOT NULL, F BLOB, E BLOB, H BLOB, "
-    "qvec BLOB, tvec BLOB);";
-const char* const kDescriptors38 =
-    "CREATE TABLE descriptors (image_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER NOT NULL, "
-    "cols INTEGER NOT NULL, data BLOB);";
-const char* const kPosePriors310 =
-    "CREATE TABLE pose_priors (image_id INTEGER PRIMARY KEY NOT NULL, position BLOB, "
-    "coordinate_system INTEGER NOT NULL, position_covariance BLOB);";
-const char* const kRigsFrames =
-    "CREATE TABLE rigs (rig_id INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, ref_sensor_id "
-    "INTEGER NOT NULL, ref_sensor_type INTEGER NOT NULL);"
-    "CREATE TABLE rig_sensors (rig_id INTEGER NOT NULL, sensor_id INTEGER NOT NULL, "
-    "sensor_type INTEGER NOT NULL, sensor_from_rig BLOB);"
-    "CREATE TABLE frames (frame_id INTEGER PRIMARY KEY AUTOINCREMENT NOT NULL, rig_id INTEGER "
-    "NOT NULL);"
-    "CREATE TABLE frame_data (frame_id INTEGER NOT NULL, data_id INTEGER NOT NULL, sensor_id "
-    "INTEGER NOT NULL, sensor_type INTEGER NOT NULL);";
-const char* const kDescriptors40 =
-    "CREATE TABLE descriptors (image_id INTEGER PRIMARY KEY NOT NULL, type INTEGER NOT NULL, "
-    "rows INTEGER NOT NULL, cols INTEGER NOT NULL, data BLOB);";
-const char* const kPosePriors40 =
-    "CREATE TABLE pose_priors (pose_prior_id INTEGER PRIMARY KEY NOT NULL, corr_data_id "
-    "INTEGER NOT NULL, corr_sensor_id INTEGER NOT NULL, corr_sensor_type INTEGER NOT NULL, "
-    "position BLOB, position_covariance BLOB, gravity BLOB, coordinate_system INTEGER NOT "
-    "NULL);";
-}  // namespace ddl
 
-TEST(Database, NamesNewerColmapSchemasAndRefusesThemUntouched) {
+ColmapSchema DetectReadOnly(const std::string& path) {
+  sqlite3* h = nullptr;
+  EXPECT_EQ(sqlite3_open_v2(path.c_str(), &h, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
+  const ColmapSchema schema = DetectColmapSchema(h, path);
+  sqlite3_close_v2(h);
+  return schema;
+}
+
+TEST(Database, TellsColmapSchemasApart) {
   const std::string dir = TestDir();
   struct Case {
     std::string ddl;
     const char* version;
+    bool priors, frames, typed;
   };
-  using namespace ddl;
-  const std::string v310 = std::string(kCameras) + kImagesNoPriors + kRest + kDescriptors38 +
-                           kPosePriors310 + "PRAGMA user_version = 3900;";
   const Case cases[] = {
-      {v310, "COLMAP 3.10 or 3.11"},
-      {v310 + kRigsFrames, "COLMAP 3.12 or a later 3.x"},
-      {std::string(kRigsFrames) + kCameras + kImagesNoPriors + kPosePriors40 + kRest +
-           kDescriptors40 + "PRAGMA user_version = 4030000;",
-       "COLMAP 4.x"},
+      {"", "COLMAP 3.8", true, false, false},
+      // COLMAP 3.4's two_view_geometries (the 2019 Aachen database.db): no F/E/H/qvec/tvec.
+      {"CREATE TABLE two_view_geometries (pair_id INTEGER PRIMARY KEY NOT NULL, rows INTEGER "
+       "NOT NULL, cols INTEGER NOT NULL, data BLOB, config INTEGER NOT NULL);"
+       "PRAGMA user_version = 3400;",
+       "COLMAP 3.x before 3.8", true, false, false},
+      {testing::ColmapDdl310(), "COLMAP 3.10 or 3.11", false, false, false},
+      {testing::ColmapDdl310() + testing::ddl::kRigsFrames, "COLMAP 3.12 or a later 3.x", false, true, false},
+      {testing::ColmapDdl40(), "COLMAP 4.x", false, true, true},
   };
   int n = 0;
   for (const Case& c : cases) {
     const std::string path = dir + "/v" + std::to_string(n++) + ".db";
-    {
+    if (c.ddl.empty()) {
+      Database::Open(path);
+    } else {
       RawDb raw(path);
       raw.Exec(c.ddl);
-      raw.Exec("INSERT INTO cameras VALUES (1, 1, 640, 480, NULL, 0);"
-               "INSERT INTO images (image_id, name, camera_id) VALUES (1, 'a.jpg', 1)");
     }
-    {
-      sqlite3* h = nullptr;
-      ASSERT_EQ(sqlite3_open_v2(path.c_str(), &h, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
-      const ColmapSchema schema = DetectColmapSchema(h, path);
-      sqlite3_close_v2(h);
-      EXPECT_EQ(schema.version, c.version);
-      EXPECT_FALSE(schema.writable) << c.version;
-    }
-    const std::string before = ReadFileToString(path);
-    try {
-      Database::Open(path);
-      ADD_FAILURE() << c.version << ": opened";
-    } catch (const Error& e) {
-      const std::string what = e.what();
-      EXPECT_NE(what.find(path), std::string::npos) << what;
-      EXPECT_NE(what.find(c.version), std::string::npos) << what;
-      EXPECT_NE(what.find("not modified"), std::string::npos) << what;
-    }
-    EXPECT_EQ(ReadFileToString(path), before) << c.version;
+    const ColmapSchema schema = DetectReadOnly(path);
+    EXPECT_EQ(schema.version, c.version);
+    EXPECT_EQ(schema.images_have_priors, c.priors) << c.version;
+    EXPECT_EQ(schema.has_frames, c.frames) << c.version;
+    EXPECT_EQ(schema.descriptors_have_type, c.typed) << c.version;
+    EXPECT_EQ(schema.Is38Layout(), c.priors && !c.frames && !c.typed) << c.version;
+    // Each opens, and its COLMAP tables are what that COLMAP made (ours added beside).
+    auto db = Database::Open(path);
+    EXPECT_EQ(db->schema().version, c.version);
   }
+}
+
+// What COLMAP 4's own extractor writes for a new image: a one-camera rig, a frame, the
+// frame_data row linking them; float descriptors with cols in bytes and a type.
+TEST(Database, WritesColmap4Layout) {
+  const std::string path = TestDir() + "/v40.db";
+  {
+    RawDb raw(path);
+    raw.Exec(testing::ColmapDdl40());
+  }
+  std::mt19937 rng(3);
+  auto db = Database::Open(path);
+  const image_t a = AddImage(db.get(), "a.jpg", 17, 128, &rng);
+  ImageRecord b;
+  b.name = "b.jpg";
+  b.camera_id = db->ReadImage(a)->camera_id;
+  const image_t ib = db->WriteImage(b);
+  const FeatureDescriptors desc = RandomDescriptors(9, 128, &rng);
+  db->WriteKeypoints(ib, RandomKeypoints(9, &rng));
+  db->WriteDescriptors(ib, desc);
+  db->WriteFeatureRecord(MakeRecord(ib, 9, 128));
+
+  RawDb raw(path);
+  const std::string cam = std::to_string(b.camera_id);
+  EXPECT_EQ(raw.Column("SELECT ref_sensor_id || ' ' || ref_sensor_type FROM rigs"),
+            (std::vector<std::string>{cam + " 0"}));
+  EXPECT_EQ(raw.Scalar("SELECT COUNT(*) FROM frames"), "2");
+  EXPECT_EQ(raw.Column("SELECT data_id || ' ' || sensor_id || ' ' || sensor_type FROM frame_data "
+                       "ORDER BY data_id"),
+            (std::vector<std::string>{std::to_string(a) + " " + cam + " 0",
+                                      std::to_string(ib) + " " + cam + " 0"}));
+  EXPECT_EQ(raw.Scalar("SELECT COUNT(*) FROM frames JOIN rigs USING (rig_id)"), "2");
+  EXPECT_EQ(raw.Column("SELECT type || ' ' || rows || ' ' || cols || ' ' || length(data) FROM "
+                       "descriptors ORDER BY image_id"),
+            (std::vector<std::string>{"-1 17 512 8704", "-1 9 512 4608"}));
+  EXPECT_EQ(raw.Scalar("PRAGMA user_version"), "4030000");  // left as COLMAP wrote it
+  const FeatureDescriptors back = db->ReadDescriptorsFloat(ib);
+  ASSERT_EQ(back.rows(), 9);
+  ASSERT_EQ(back.cols(), 128);
+  EXPECT_EQ(std::memcmp(back.data(), desc.data(), sizeof(float) * desc.size()), 0);
+  EXPECT_EQ(db->ReadImage(ib)->name, "b.jpg");
+
+  // A SIFT row (type 0, uint8 N x 128) is not read as ours.
+  ImageRecord sift;
+  sift.name = "sift.jpg";
+  sift.camera_id = b.camera_id;
+  const image_t is = db->WriteImage(sift);
+  std::vector<unsigned char> bytes(4 * 128, 7);
+  raw.Exec("INSERT INTO descriptors (image_id, type, rows, cols, data) VALUES (" +
+           std::to_string(is) + ", 0, 4, 128, zeroblob(512))");
+  try {
+    db->ReadDescriptorsFloat(is);
+    ADD_FAILURE() << "SIFT descriptors were read as hddnet's";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("COLMAP descriptor type 0"), std::string::npos)
+        << e.what();
+  }
+  // A pose prior has no column to go to (pose_priors is not written).
+  ImageRecord prior;
+  prior.name = "prior.jpg";
+  prior.camera_id = b.camera_id;
+  prior.prior_t = {1, 2, 3};
+  EXPECT_THROW(db->WriteImage(prior), Error);
+  EXPECT_FALSE(db->ExistsImageWithName("prior.jpg"));
 }
 
 // A COLMAP 4 that opened a 3.8 database added empty rig / frame tables and
-// descriptors.type NOT NULL DEFAULT 0 (= SIFT): a float row written as 3.8 would now
-// claim to be SIFT, so that database is refused too, not written as 3.8.
-TEST(Database, RefusesA38DatabaseThatColmap4HasUpgraded) {
+// descriptors.type NOT NULL DEFAULT 0 (= SIFT). Its images have no frames (COLMAP makes
+// them in memory for all images when there are none), so new images get none either; our
+// descriptor rows still get type -1, not the default that would call them SIFT.
+TEST(Database, WritesA38DatabaseThatColmap4HasUpgraded) {
   const std::string path = TestDir() + "/upgraded.db";
-  Database::Open(path);  // our own 3.8 database
+  std::mt19937 rng(5);
+  {
+    auto db = Database::Open(path);
+    AddImage(db.get(), "old.jpg", 5, 64, &rng);
+  }
   {
     RawDb raw(path);
-    raw.Exec(std::string(ddl::kRigsFrames) +
+    raw.Exec(std::string(testing::ddl::kRigsFrames) +
              "ALTER TABLE descriptors ADD COLUMN type INTEGER NOT NULL DEFAULT 0;"
              "PRAGMA user_version = 4030000;");
   }
-  const std::string before = ReadFileToString(path);
-  try {
-    Database::Open(path);
-    ADD_FAILURE() << "opened";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("COLMAP 4.x database (column descriptors.type; user_version "
-                                         "4030000)"),
-              std::string::npos)
-        << e.what();
-  }
-  EXPECT_EQ(ReadFileToString(path), before);
+  auto db = Database::Open(path);
+  EXPECT_EQ(db->schema().version, "COLMAP 4.x");
+  EXPECT_TRUE(db->schema().images_have_priors);
+  const image_t id = AddImage(db.get(), "new.jpg", 6, 64, &rng);
+  RawDb raw(path);
+  EXPECT_EQ(raw.Scalar("SELECT COUNT(*) FROM frames"), "0");
+  EXPECT_EQ(raw.Scalar("SELECT COUNT(*) FROM frame_data"), "0");
+  EXPECT_EQ(raw.Scalar("SELECT type || ' ' || cols FROM descriptors WHERE image_id = " +
+                       std::to_string(id)),
+            "-1 256");
+  EXPECT_EQ(db->ReadDescriptorsFloat(id).cols(), 64);
+  // The row written before the upgrade got the default, 0 = SIFT: it no longer reads.
+  EXPECT_THROW(db->ReadDescriptorsFloat(1), Error);
 }
 
-TEST(Database, Detects38AndOlderSchemasAsWritable) {
+TEST(Database, ColmapThreeEightIsNotRunOnNewerSchemas) {
   const std::string dir = TestDir();
-  const std::string fresh = dir + "/fresh.db";
-  Database::Open(fresh);
-  // COLMAP 3.4's layout (the 2019 Aachen database.db): no F/E/H/qvec/tvec, user_version 3400.
-  const std::string old = dir + "/v34.db";
+  const std::string v38 = dir + "/v38.db", v40 = dir + "/v40.db", v310 = dir + "/v310.db";
+  Database::Open(v38);
   {
-    RawDb raw(old);
-    raw.Exec("CREATE TABLE two_view_geometries (pair_id INTEGER PRIMARY KEY NOT NULL, rows "
-             "INTEGER NOT NULL, cols INTEGER NOT NULL, data BLOB, config INTEGER NOT NULL);"
-             "PRAGMA user_version = 3400;");
+    RawDb raw(v40);
+    raw.Exec(testing::ColmapDdl40());
+    RawDb raw310(v310);
+    raw310.Exec(testing::ColmapDdl310());
   }
-  for (const auto& [path, version] : {std::pair<std::string, std::string>{fresh, "COLMAP 3.8"},
-                                      {old, "COLMAP 3.x before 3.8"}}) {
-    sqlite3* h = nullptr;
-    ASSERT_EQ(sqlite3_open_v2(path.c_str(), &h, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
-    const ColmapSchema schema = DetectColmapSchema(h, path);
-    sqlite3_close_v2(h);
-    EXPECT_EQ(schema.version, version);
-    EXPECT_TRUE(schema.writable) << version;
+  EXPECT_NO_THROW(CheckDatabaseForColmap38(v38, "mapper"));
+  EXPECT_NO_THROW(CheckDatabaseForColmap38(dir + "/missing.db", "mapper"));
+  for (const auto& [path, version] : {std::pair<std::string, std::string>{v40, "COLMAP 4.x"},
+                                      {v310, "COLMAP 3.10 or 3.11"}}) {
+    const std::string before = ReadFileToString(path);
+    try {
+      CheckDatabaseForColmap38(path, "matches_importer");
+      ADD_FAILURE() << version << ": accepted";
+    } catch (const Error& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find(path), std::string::npos) << what;
+      EXPECT_NE(what.find(version), std::string::npos) << what;
+      EXPECT_NE(what.find("matches_importer"), std::string::npos) << what;
+    }
+    EXPECT_EQ(ReadFileToString(path), before) << version;
   }
-  auto db = Database::Open(old);  // upgraded as COLMAP 3.8 does (columns added)
-  EXPECT_EQ(db->NumImages(), 0u);
 }
 
 TEST(Database, PreservesForeignTablesAndRows) {
