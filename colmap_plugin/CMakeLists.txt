@@ -3,7 +3,7 @@
 set(HDDNET_COMMAND_SOURCES main.cc option_manager.cc feature_extractor_command.cc model_commands.cc)
 # Commands contributed by other modules are compiled in when present.
 foreach(cmd generate_scene_command matcher_commands sfm_commands localization_commands
-            draw_commands interop_commands)
+            draw_commands interop_commands database_commands)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${cmd}.cc)
     list(APPEND HDDNET_COMMAND_SOURCES ${cmd}.cc)
     string(TOUPPER ${cmd} CMD_UPPER)

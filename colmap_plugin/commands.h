@@ -25,4 +25,5 @@ int RunExportFeatures(int argc, char** argv);
 int RunExportMatches(int argc, char** argv);
 int RunImportFeatures(int argc, char** argv);
 int RunImportMatches(int argc, char** argv);
+int RunDatabaseMerger(int argc, char** argv);
 }  // namespace hddnet

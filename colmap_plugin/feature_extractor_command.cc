@@ -49,6 +49,9 @@ int RunFeatureExtractor(int argc, char** argv) {
                "re-extract images that already have features (of other settings or kinds)");
   opts.AddBool("wait_for_lock", &o.wait_for_lock,
                "another run writing the database: wait for it (1) or refuse (0)");
+  opts.Add("shard", &o.shard,
+           "K/N: only part K (0-based) of N of the images, by a hash of the name (join the "
+           "parts' databases with database_merger)");
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
 

@@ -75,6 +75,10 @@ const std::vector<Command>& Commands() {
       {"import_matches", hddnet::RunImportMatches,
        "hloc matches.h5 of a pairs file into a database, then verify with colmap"},
 #endif
+#ifdef HDDNET_HAVE_DATABASE_COMMANDS
+      {"database_merger", hddnet::RunDatabaseMerger,
+       "join databases of --shard runs (or any parts) into a new one, by image name"},
+#endif
   };
   return commands;
 }

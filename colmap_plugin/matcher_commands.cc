@@ -44,6 +44,9 @@ void AddMatchingOptions(OptionManager* opts, FeatureMatchingOptions* o) {
                 "only write raw matches (no colmap matches_importer)");
   opts->AddBool("wait_for_lock", &o->wait_for_lock,
                 "another run writing the database: wait for it (1) or refuse (0)");
+  opts->Add("shard", &o->shard,
+            "K/N: only part K (0-based) of N of the pairs, by a hash of the two names (run "
+            "each part on its own copy of the database; join them with database_merger)");
   opts->Add("colmap_executable", &v.colmap_executable,
             "colmap executable (default: $HDDNET_COLMAP_EXECUTABLE, else colmap on PATH)");
   opts->Add("verification_path", &v.work_path,

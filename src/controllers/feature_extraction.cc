@@ -1,5 +1,7 @@
 #include "controllers/feature_extraction.h"
 
+#include <algorithm>
+
 #include <ctime>
 #include <filesystem>
 #include <future>
@@ -43,6 +45,7 @@ void FeatureExtractionOptions::Check() const {
   HDDNET_CHECK(fs::is_directory(parent), "--database_path '", database_path, "': folder '",
                parent.string(), "' does not exist");
   HDDNET_CHECK(batch_size > 0, "batch_size must be > 0");
+  Shard::Parse(shard, "--shard");
   reader.Check();
   extraction.Check();
 }
@@ -113,9 +116,25 @@ class Extraction {
 
   FeatureExtractionSummary Run() {
     o_.Check();
-    const std::vector<std::string> names = ListImages(o_.image_path, o_.image_list_path);
+    std::vector<std::string> names = ListImages(o_.image_path, o_.image_list_path);
     HDDNET_CHECK(!names.empty(), "no images found in '", o_.image_path, "'",
                  o_.image_list_path.empty() ? "" : " for list '" + o_.image_list_path + "'");
+    const Shard shard = Shard::Parse(o_.shard, "--shard");
+    if (shard.Active()) {
+      const size_t all = names.size();
+      names.erase(std::remove_if(names.begin(), names.end(),
+                                 [&](const std::string& n) { return !shard.OwnsImage(n); }),
+                  names.end());
+      log_ << "Shard " << shard.ToString() << ": " << names.size() << " of " << all
+           << " images\n";
+      // An empty part is a valid outcome of the split, not an error.
+      if (names.empty()) {
+        lock_ = DatabaseWriteLock::Acquire(o_.database_path, "feature_extractor",
+                                           o_.wait_for_lock, log_, stop_);
+        db_ = Database::Open(o_.database_path);
+        return summary_;
+      }
+    }
     summary_.num_images = static_cast<int>(names.size());
     model_id_ = CameraModelNameToId(o_.reader.camera_model);
 

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "features/extractor.h"
+#include "util/shard.h"
 
 namespace hddnet {
 
@@ -41,6 +42,9 @@ struct FeatureExtractionOptions {
   int batch_size = 4;
   // Another run writing the database (DatabaseWriteLock): wait for it, or refuse.
   bool wait_for_lock = true;
+  // "K/N": only this part of the images (util/shard.h), each part into its own database,
+  // joined by database_merger; "" = all.
+  std::string shard;
   void Check() const;
 };
 

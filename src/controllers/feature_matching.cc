@@ -1,5 +1,7 @@
 #include "controllers/feature_matching.h"
 
+#include "util/shard.h"
+
 #include <algorithm>
 #include <list>
 #include <ostream>
@@ -18,6 +20,7 @@ void FeatureMatchingOptions::Check() const {
                min_num_matches);
   HDDNET_CHECK(block_size >= 1, "HDDNetMatching.block_size must be >= 1, got ", block_size);
   HDDNET_CHECK(cache_size >= 2, "HDDNetMatching.cache_size must be >= 2, got ", cache_size);
+  Shard::Parse(shard, "--shard");
   if (!skip_geometric_verification) verification.Check();
 }
 
@@ -64,7 +67,7 @@ FeatureMatchingSummary MatchImagePairs(const FeatureMatchingOptions& options,
                                        std::ostream& log, const std::atomic<bool>* stop) {
   options.Check();
   FeatureMatchingSummary s;
-  const std::vector<ImagePair> pairs =
+  std::vector<ImagePair> pairs =
       DeduplicatePairs(input_pairs, &s.num_self_pairs, &s.num_duplicate_pairs);
   s.num_pairs = static_cast<int>(pairs.size());
   // Held through COLMAP's verification too: it writes this database for us.
@@ -74,6 +77,24 @@ FeatureMatchingSummary MatchImagePairs(const FeatureMatchingOptions& options,
   // Before matching, not after it: the verifier is Debian's COLMAP 3.8.
   if (!options.skip_geometric_verification)
     CheckDatabaseForColmap38(options.database_path, "matches_importer");
+  if (const Shard shard = Shard::Parse(options.shard, "--shard"); shard.Active()) {
+    std::unordered_map<image_t, std::string> shard_names;
+    auto name_of = [&](image_t id) -> const std::string& {
+      auto it = shard_names.find(id);
+      if (it == shard_names.end()) {
+        const auto image = db->ReadImage(id);
+        HDDNET_CHECK(image, options.database_path, ": no image with id ", id);
+        it = shard_names.emplace(id, image->name).first;
+      }
+      return it->second;
+    };
+    pairs.erase(std::remove_if(pairs.begin(), pairs.end(),
+                               [&](const ImagePair& p) {
+                                 return !shard.OwnsPair(name_of(p.first), name_of(p.second));
+                               }),
+                pairs.end());
+    s.num_pairs = static_cast<int>(pairs.size());
+  }
 
   // Check every image before writing anything: HDD-Net descriptors of one dimension.
   std::unordered_map<image_t, std::string> names;

@@ -26,6 +26,9 @@ struct FeatureMatchingOptions {
   bool skip_geometric_verification = false;
   // Another run writing the database (DatabaseWriteLock): wait for it, or refuse.
   bool wait_for_lock = true;
+  // "K/N": only this part of the pairs (util/shard.h; a pair by its two names), e.g. each
+  // machine on its own copy of the features database, joined by database_merger; "" = all.
+  std::string shard;
   VerificationOptions verification;
   void Check() const;  // throws Error naming the bad option
 };

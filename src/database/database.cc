@@ -1,5 +1,7 @@
 #include "database/database.h"
 
+#include <Eigen/Geometry>
+
 #include <sqlite3.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
@@ -350,6 +352,15 @@ Eigen::Matrix3d MatrixFromBlob(const std::pair<const void*, size_t>& blob) {
   return m;
 }
 
+// (q, t) maps image 1's camera frame to image 2's: x2 = R(q) x1 + t. The other order is
+// x1 = R^T x2 - R^T t. An all-zero quaternion (none stored) stays as it is.
+void InvertRelativePose(Eigen::Vector4d* qvec, Eigen::Vector3d* tvec) {
+  if (qvec->squaredNorm() == 0) return;
+  const Eigen::Quaterniond q((*qvec)(0), (*qvec)(1), (*qvec)(2), (*qvec)(3));
+  *tvec = -(q.normalized().conjugate() * *tvec);
+  *qvec = Eigen::Vector4d(q.w(), -q.x(), -q.y(), -q.z());
+}
+
 // H maps image 1 to image 2; the other order needs its inverse. A zero (absent) or
 // singular H is left as it is.
 Eigen::Matrix3d InvertHomography(const Eigen::Matrix3d& H) {
@@ -484,21 +495,32 @@ Database::~Database() {
 }
 
 std::unique_ptr<Database> Database::Open(const std::string& path) {
+  return OpenImpl(path, false);
+}
+
+std::unique_ptr<Database> Database::OpenReadOnly(const std::string& path) {
+  return OpenImpl(path, true);
+}
+
+std::unique_ptr<Database> Database::OpenImpl(const std::string& path, bool read_only) {
   HDDNET_CHECK(!path.empty(), "Database path is empty");
   const bool exists = CheckExistingFile(path);
+  HDDNET_CHECK(exists || !read_only, "Database ", path, ": does not exist (or is empty)");
   std::error_code ec;
   const bool created = !std::filesystem::exists(path, ec);
 
   sqlite3* handle = nullptr;
   // Without SQLITE_OPEN_CREATE for existing files: nothing can be created by accident.
-  const int flags = SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX | (exists ? 0 : SQLITE_OPEN_CREATE);
+  const int flags = read_only ? SQLITE_OPEN_READONLY | SQLITE_OPEN_NOMUTEX
+                              : SQLITE_OPEN_READWRITE | SQLITE_OPEN_NOMUTEX |
+                                    (exists ? 0 : SQLITE_OPEN_CREATE);
   const int rc = sqlite3_open_v2(path.c_str(), &handle, flags, nullptr);
   std::unique_ptr<Database> database(new Database(path, handle));  // closes on error
   if (rc != SQLITE_OK) throw Error(SqliteMessage(handle, path, "opening it"));
   sqlite3_extended_result_codes(handle, 1);
   // COLMAP may hold the file briefly (e.g. a checkpoint); wait rather than fail.
   sqlite3_busy_timeout(handle, 30000);
-  HDDNET_CHECK(sqlite3_db_readonly(handle, "main") != 1, "Database ", path,
+  HDDNET_CHECK(read_only || sqlite3_db_readonly(handle, "main") != 1, "Database ", path,
                ": is read-only (no write permission?)");
 
   // Validate everything before the first write, so a foreign database stays untouched.
@@ -580,6 +602,7 @@ std::unique_ptr<Database> Database::Open(const std::string& path) {
     if (stmt.Step()) user_version = static_cast<int>(stmt.Int64(0));
   }
 
+  if (read_only) return database;
   try {
     database->InitializeSchema(alters, !had_colmap_tables && user_version == 0);
   } catch (const Error&) {
@@ -1219,8 +1242,9 @@ void Database::WriteTwoViewGeometry(image_t image_id1, image_t image_id2,
   const auto F = MatrixToRowMajor(swap ? Eigen::Matrix3d(geometry.F.transpose()) : geometry.F);
   const auto E = MatrixToRowMajor(swap ? Eigen::Matrix3d(geometry.E.transpose()) : geometry.E);
   const auto H = MatrixToRowMajor(swap ? InvertHomography(geometry.H) : geometry.H);
-  const double qvec[4] = {1, 0, 0, 0};
-  const double tvec[3] = {0, 0, 0};
+  Eigen::Vector4d qvec = geometry.qvec;
+  Eigen::Vector3d tvec = geometry.tvec;
+  if (swap) InvertRelativePose(&qvec, &tvec);
   Statement stmt(db_, path_,
                  "INSERT INTO two_view_geometries(pair_id, rows, cols, data, config, F, E, H, "
                  "qvec, tvec) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)");
@@ -1232,8 +1256,8 @@ void Database::WriteTwoViewGeometry(image_t image_id1, image_t image_id2,
   stmt.BindBlob(6, F.data(), sizeof(F));
   stmt.BindBlob(7, E.data(), sizeof(E));
   stmt.BindBlob(8, H.data(), sizeof(H));
-  stmt.BindBlob(9, qvec, sizeof(qvec));
-  stmt.BindBlob(10, tvec, sizeof(tvec));
+  stmt.BindBlob(9, qvec.data(), 4 * sizeof(double));
+  stmt.BindBlob(10, tvec.data(), 3 * sizeof(double));
   stmt.Step();
 }
 
@@ -1241,8 +1265,8 @@ std::optional<TwoViewGeometry> Database::ReadTwoViewGeometry(image_t image_id1,
                                                              image_t image_id2) const {
   CheckPair(path_, image_id1, image_id2);
   Statement stmt(db_, path_,
-                 "SELECT rows, cols, data, config, F, E, H FROM two_view_geometries "
-                 "WHERE pair_id = ?1");
+                 "SELECT rows, cols, data, config, F, E, H, qvec, tvec FROM "
+                 "two_view_geometries WHERE pair_id = ?1");
   stmt.BindInt64(1, static_cast<int64_t>(ImagePairToPairId(image_id1, image_id2)));
   if (!stmt.Step()) return std::nullopt;
   const bool swap = image_id1 > image_id2;
@@ -1254,13 +1278,40 @@ std::optional<TwoViewGeometry> Database::ReadTwoViewGeometry(image_t image_id1,
   geometry.F = MatrixFromBlob(stmt.Blob(4));
   geometry.E = MatrixFromBlob(stmt.Blob(5));
   geometry.H = MatrixFromBlob(stmt.Blob(6));
+  const auto q = stmt.Blob(7), t = stmt.Blob(8);
+  if (q.second == 4 * sizeof(double) && t.second == 3 * sizeof(double)) {
+    std::memcpy(geometry.qvec.data(), q.first, q.second);
+    std::memcpy(geometry.tvec.data(), t.first, t.second);
+  }
   if (swap) {
     geometry.F.transposeInPlace();
     geometry.E.transposeInPlace();
     geometry.H = InvertHomography(geometry.H);
+    InvertRelativePose(&geometry.qvec, &geometry.tvec);
   }
   return geometry;
 }
+
+std::vector<std::pair<image_t, image_t>> Database::ReadPairIds(const char* table) const {
+  Statement stmt(db_, path_, Msg("SELECT pair_id FROM ", table, " ORDER BY pair_id"));
+  std::vector<std::pair<image_t, image_t>> pairs;
+  while (stmt.Step()) {
+    image_t a = 0, b = 0;
+    PairIdToImagePair(static_cast<pair_t>(stmt.Int64(0)), &a, &b);
+    pairs.emplace_back(a, b);
+  }
+  return pairs;
+}
+
+std::vector<std::pair<image_t, image_t>> Database::ReadMatchedPairs() const {
+  return ReadPairIds("matches");
+}
+
+std::vector<std::pair<image_t, image_t>> Database::ReadTwoViewGeometryPairs() const {
+  return ReadPairIds("two_view_geometries");
+}
+
+bool Database::HasFeatureRecordsTable() const { return HasTable(db_, path_, "hddnet_features"); }
 
 bool Database::ExistsTwoViewGeometry(image_t image_id1, image_t image_id2) const {
   return ExistsRow("two_view_geometries", "pair_id",

@@ -144,6 +144,10 @@ struct TwoViewGeometry {
   Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
   Eigen::Matrix3d E = Eigen::Matrix3d::Zero();
   Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  // COLMAP's relative pose of image 2 from image 1 (quaternion w, x, y, z), inverted when
+  // swapped; identity when none is stored.
+  Eigen::Vector4d qvec{1, 0, 0, 0};
+  Eigen::Vector3d tvec = Eigen::Vector3d::Zero();
 };
 
 class Database {
@@ -152,6 +156,9 @@ class Database {
   // missing or empty. Throws Error naming the path, without modifying the file, when it
   // is not an SQLite database or its COLMAP tables have incompatible columns.
   static std::unique_ptr<Database> Open(const std::string& path);
+  // Reading only (SQLITE_OPEN_READONLY): the same checks, nothing created or upgraded; the
+  // file must exist. Writes through it fail.
+  static std::unique_ptr<Database> OpenReadOnly(const std::string& path);
   ~Database();
   Database(const Database&) = delete;
   Database& operator=(const Database&) = delete;
@@ -229,6 +236,11 @@ class Database {
   std::optional<TwoViewGeometry> ReadTwoViewGeometry(image_t image_id1,
                                                      image_t image_id2) const;
   bool ExistsTwoViewGeometry(image_t image_id1, image_t image_id2) const;
+  // Every pair with a matches / two_view_geometries row, (smaller id, larger id), in
+  // pair-id order: one query, where ExistsMatches over all pairs would be N^2 queries.
+  std::vector<std::pair<image_t, image_t>> ReadMatchedPairs() const;
+  std::vector<std::pair<image_t, image_t>> ReadTwoViewGeometryPairs() const;
+  bool HasFeatureRecordsTable() const;  // false for a database hddnet never wrote
 
   void ClearMatches();
   void ClearTwoViewGeometries();
@@ -245,6 +257,8 @@ class Database {
 
  private:
   Database(const std::string& path, sqlite3* db);
+  static std::unique_ptr<Database> OpenImpl(const std::string& path, bool read_only);
+  std::vector<std::pair<image_t, image_t>> ReadPairIds(const char* table) const;
   void Exec(const std::string& sql) const;
   // Open's writing part: COLMAP's pragmas, the tables, the column upgrades.
   void InitializeSchema(const std::vector<std::string>& alters, bool set_user_version);

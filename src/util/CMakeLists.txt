@@ -2,6 +2,7 @@ add_library(hddnet_util STATIC
   allocator.cc
   hash.cc
   misc.cc
+  shard.cc
   timer.cc)
 target_include_directories(hddnet_util PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_compile_options(hddnet_util PRIVATE ${HDDNET_WARNINGS})

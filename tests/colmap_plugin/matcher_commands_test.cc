@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
 
 #include "database/database.h"
@@ -142,6 +143,115 @@ TEST(MatcherCommands, ExtractsAndMatchesIntoAColmap4Database) {
   ASSERT_EQ(images.size(), 2u);
   // Two views of one texture by a homography: plenty of matches.
   EXPECT_GT(db->ReadMatches(images[0].image_id, images[1].image_id).size(), 50u);
+}
+
+// Features and matches by image name, for comparing databases whose ids differ.
+struct ByName {
+  std::map<std::string, std::pair<FeatureKeypoints, FeatureDescriptors>> features;
+  std::map<std::pair<std::string, std::string>, FeatureMatches> matches;
+  std::map<std::pair<std::string, std::string>, int> verified;  // config per pair
+};
+
+ByName ReadByName(const std::string& path) {
+  ByName r;
+  auto db = Database::OpenReadOnly(path);
+  std::map<image_t, std::string> names;
+  for (const auto& image : db->ReadAllImages()) {
+    names[image.image_id] = image.name;
+    r.features[image.name] = {db->ReadKeypoints(image.image_id),
+                              db->ReadDescriptorsFloat(image.image_id)};
+  }
+  // In name order, so both databases list a pair the same way whatever their ids.
+  auto key = [&](image_t a, image_t b) {
+    return names[a] < names[b] ? std::make_pair(a, b) : std::make_pair(b, a);
+  };
+  for (const auto& p : db->ReadMatchedPairs()) {
+    const auto [a, b] = key(p.first, p.second);
+    r.matches[{names[a], names[b]}] = db->ReadMatches(a, b);
+  }
+  for (const auto& p : db->ReadTwoViewGeometryPairs()) {
+    const auto [a, b] = key(p.first, p.second);
+    r.verified[{names[a], names[b]}] = db->ReadTwoViewGeometry(a, b)->config;
+  }
+  return r;
+}
+
+bool SameKeypoints(const FeatureKeypoints& a, const FeatureKeypoints& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i)
+    if (a[i].x != b[i].x || a[i].y != b[i].y || a[i].scale != b[i].scale) return false;
+  return true;
+}
+
+// Extraction in 3 shards, merged; matching in 2 shards, each on its own copy of the merged
+// features, merged again: the same features and matches per name as one run over all.
+TEST(MatcherCommands, ShardedRunsMergeToTheSingleRun) {
+  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "matcher_commands_shards";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  auto r = RunHddnetColmap("generate_scene --num_images 6 --width 320 --height 240 --output_path " +
+                           (dir / "scene").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string images = (dir / "scene" / "images").string();
+  const std::string extract = " --image_path " + images +
+                              " --HDDNetExtraction.max_num_features 300 --HDDNetExtraction.num_threads 2";
+  const std::string verify = HaveColmap() ? " --HDDNetMatching.verification_num_threads 1"
+                                          : " --skip_geometric_verification 1";
+  const std::string single = (dir / "single.db").string();
+  r = RunHddnetColmap("feature_extractor --database_path " + single + extract);
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = RunHddnetColmap("exhaustive_matcher --database_path " + single + verify);
+  ASSERT_EQ(r.code, 0) << r.out;
+
+  std::string list;
+  int total = 0;
+  for (int k = 0; k < 3; ++k) {
+    const std::string part = (dir / ("part" + std::to_string(k) + ".db")).string();
+    r = RunHddnetColmap("feature_extractor --database_path " + part + extract + " --shard " +
+                        std::to_string(k) + "/3");
+    ASSERT_EQ(r.code, 0) << r.out;
+    total += static_cast<int>(Database::OpenReadOnly(part)->NumImages());
+    list += part + "\n";
+  }
+  EXPECT_EQ(total, 6);  // a partition: each image in exactly one part
+  std::ofstream(dir / "parts.txt") << list;
+  const std::string features = (dir / "features.db").string();
+  r = RunHddnetColmap("database_merger --database_list_path " + (dir / "parts.txt").string() +
+                      " --merged_database_path " + features);
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (int k = 0; k < 2; ++k) {
+    const std::string copy = (dir / ("match" + std::to_string(k) + ".db")).string();
+    fs::copy_file(features, copy);
+    r = RunHddnetColmap("exhaustive_matcher --database_path " + copy + verify + " --shard " +
+                        std::to_string(k) + "/2");
+    ASSERT_EQ(r.code, 0) << r.out;
+  }
+  const std::string merged = (dir / "merged.db").string();
+  r = RunHddnetColmap("database_merger --database_path1 " + (dir / "match0.db").string() +
+                      " --database_path2 " + (dir / "match1.db").string() +
+                      " --merged_database_path " + merged);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("Merged: 6 images (6 found in several inputs)"), std::string::npos) << r.out;
+  r = RunHddnetColmap("database_merger --database_path1 " + (dir / "match0.db").string() +
+                      " --database_path2 " + (dir / "match1.db").string() +
+                      " --merged_database_path " + merged);
+  EXPECT_NE(r.code, 0);  // never overwrites
+  EXPECT_NE(r.out.find("refusing to overwrite"), std::string::npos) << r.out;
+
+  const ByName a = ReadByName(single), b = ReadByName(merged);
+  ASSERT_EQ(a.features.size(), 6u);
+  ASSERT_EQ(b.features.size(), 6u);
+  for (const auto& [name, f] : a.features) {
+    ASSERT_TRUE(b.features.count(name)) << name;
+    EXPECT_TRUE(SameKeypoints(f.first, b.features.at(name).first)) << name;
+    EXPECT_EQ(f.second, b.features.at(name).second) << name;
+  }
+  EXPECT_EQ(a.matches.size(), 15u);
+  EXPECT_EQ(a.matches, b.matches);
+  // RANSAC's samples depend on which pairs one verifier run sees: the same pairs are
+  // verified, not necessarily with the same inliers.
+  ASSERT_EQ(a.verified.size(), b.verified.size());
+  for (const auto& [pair, config] : a.verified) EXPECT_TRUE(b.verified.count(pair));
 }
 
 TEST(SfmCommands, ModelAnalyzerTextJsonAndPoseErrors) {

@@ -2,3 +2,5 @@ hddnet_add_test(database_test database_test.cc
   LIBS hddnet_database SQLite::SQLite3)
 hddnet_add_test(database_colmap_test database_colmap_test.cc
   LIBS hddnet_database SQLite::SQLite3)
+hddnet_add_test(database_merge_test merge_test.cc
+  LIBS hddnet_database)
