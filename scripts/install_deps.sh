@@ -19,5 +19,6 @@ $SUDO apt-get install -y -qq --no-install-recommends \
   libgtest-dev \
   gnuplot-nox bc time \
   clang libclang-rt-14-dev \
+  slurm-wlm munge \
   > /dev/null
 echo "dependencies installed"

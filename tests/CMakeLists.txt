@@ -11,6 +11,7 @@ function(hddnet_add_test name)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests)  # tests/testing/
   target_compile_definitions(${name} PRIVATE
     HDDNET_TEST_TMP_DIR="${CMAKE_BINARY_DIR}/test_tmp"
+    HDDNET_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     HDDNET_COLMAP_EXE="$<TARGET_FILE:hddnet_colmap>"
     COLMAP_EXECUTABLE="${COLMAP_EXECUTABLE}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${HDDNET_TEST_TIMEOUT})

@@ -2,6 +2,7 @@
 // names missing from a list, and model_analyzer's text and JSON output.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -252,6 +253,64 @@ TEST(MatcherCommands, ShardedRunsMergeToTheSingleRun) {
   // verified, not necessarily with the same inliers.
   ASSERT_EQ(a.verified.size(), b.verified.size());
   for (const auto& [pair, config] : a.verified) EXPECT_TRUE(b.verified.count(pair));
+}
+
+// scripts/slurm/sharded_pipeline.sh on a private one-node cluster
+// (scripts/slurm/local_cluster.sh): array jobs, dependencies, the two merges.
+TEST(MatcherCommands, SlurmPipelineOnALocalClusterEqualsTheSingleRun) {
+  for (const char* b : {"sbatch", "slurmctld", "slurmd", "munged"}) {
+    if (std::system((std::string("command -v ") + b + " > /dev/null 2>&1").c_str()) != 0)
+      GTEST_SKIP() << b << " not found (Debian packages slurm-wlm and munge)";
+  }
+  if (geteuid() != 0) GTEST_SKIP() << "a private Slurm cluster needs root";
+  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "slurm_pipeline";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string scripts = std::string(HDDNET_SOURCE_DIR) + "/scripts/slurm/";
+  const std::string cluster = (dir / "cluster").string();
+  const std::string log = (dir / "cluster.log").string();
+  struct Stop {
+    std::string cmd;
+    ~Stop() { (void)std::system(cmd.c_str()); }
+  } stop{"bash " + scripts + "local_cluster.sh stop " + cluster + " > /dev/null 2>&1"};
+  // A machine that cannot host the daemons (e.g. a container without loopback) is not a
+  // failure of the pipeline under test; once the cluster is up, everything must work.
+  if (std::system(("bash " + scripts + "local_cluster.sh start " + cluster + " > " + log +
+                   " 2>&1").c_str()) != 0)
+    GTEST_SKIP() << "no private Slurm cluster on this machine:\n" << ReadFileToString(log);
+
+  auto r = RunHddnetColmap("generate_scene --num_images 6 --width 320 --height 240 --output_path " +
+                           (dir / "scene").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string images = (dir / "scene" / "images").string();
+  const std::string xargs = "--HDDNetExtraction.max_num_features 300 --HDDNetExtraction.num_threads 1";
+  const std::string margs = HaveColmap() ? "--HDDNetMatching.verification_num_threads 1"
+                                         : "--skip_geometric_verification 1";
+  const std::string single = (dir / "single.db").string();
+  r = RunHddnetColmap("feature_extractor --database_path " + single + " --image_path " + images +
+                      " " + xargs);
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = RunHddnetColmap("exhaustive_matcher --database_path " + single + " " + margs);
+  ASSERT_EQ(r.code, 0) << r.out;
+
+  const std::string out = (dir / "out").string();
+  const std::string run_log = (dir / "pipeline.log").string();
+  const int code = std::system(
+      ("SLURM_CONF=" + cluster + "/slurm.conf bash " + scripts + "sharded_pipeline.sh --image_path " +
+       images + " --output_path " + out + " --extract_shards 3 --match_shards 2 --hddnet_colmap " +
+       HDDNET_COLMAP_EXE + " --extract_args '" + xargs + "' --match_args '" + margs +
+       "' --wait > " + run_log + " 2>&1")
+          .c_str());
+  ASSERT_EQ(code, 0) << ReadFileToString(run_log) << ReadFileToString(out + "/logs/merge-matches.log");
+  const ByName a = ReadByName(single), b = ReadByName(out + "/database.db");
+  ASSERT_EQ(b.features.size(), 6u);
+  for (const auto& [name, f] : a.features) {
+    ASSERT_TRUE(b.features.count(name)) << name;
+    EXPECT_TRUE(SameKeypoints(f.first, b.features.at(name).first)) << name;
+    EXPECT_EQ(f.second, b.features.at(name).second) << name;
+  }
+  EXPECT_EQ(a.matches, b.matches);
+  EXPECT_EQ(a.verified.size(), b.verified.size());
 }
 
 TEST(SfmCommands, ModelAnalyzerTextJsonAndPoseErrors) {
