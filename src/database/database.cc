@@ -1056,7 +1056,14 @@ FeatureDescriptors Database::ReadDescriptorsFloat(image_t image_id) const {
   const int64_t rows = stmt.Int64(0);
   int64_t cols = stmt.Int64(1);
   const auto blob = stmt.Blob(2);
-  if (typed) {
+  // A row written as 3.8 before COLMAP 4 upgraded the database got the new column's
+  // default (0, SIFT) but kept cols = D and 4 bytes per value: still ours (the
+  // hddnet_features check below decides), where a real SIFT row has 1 byte per value.
+  const bool pre_upgrade_row =
+      typed && stmt.Int64(3) == 0 && rows >= 0 && cols >= 0 &&
+      blob.second == static_cast<size_t>(rows) * static_cast<size_t>(cols) * sizeof(float) &&
+      rows * cols > 0;
+  if (typed && !pre_upgrade_row) {
     HDDNET_CHECK(stmt.Int64(3) == kColmap4UndefinedDescriptorType, "Database ", path_,
                  ": descriptors of image ", image_id, " are of COLMAP descriptor type ",
                  stmt.Int64(3), " (0 = SIFT, 1-2 = ALIKED), not hddnet's (",

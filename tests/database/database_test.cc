@@ -884,8 +884,11 @@ TEST(Database, WritesA38DatabaseThatColmap4HasUpgraded) {
                        std::to_string(id)),
             "-1 256");
   EXPECT_EQ(db->ReadDescriptorsFloat(id).cols(), 64);
-  // The row written before the upgrade got the default, 0 = SIFT: it no longer reads.
-  EXPECT_THROW(db->ReadDescriptorsFloat(1), Error);
+  // The row written before the upgrade got the default, 0 = SIFT, but is still ours:
+  // 4 bytes per value and its hddnet_features row say so.
+  EXPECT_EQ(raw.Scalar("SELECT type || ' ' || cols FROM descriptors WHERE image_id = 1"), "0 64");
+  EXPECT_EQ(db->ReadDescriptorsFloat(1).cols(), 64);
+  EXPECT_EQ(db->ReadDescriptorsFloat(1).rows(), 5);
 }
 
 TEST(Database, ColmapThreeEightIsNotRunOnNewerSchemas) {
