@@ -52,7 +52,7 @@ OUT="$(cd "$OUT" && pwd)"
 source "$(dirname "$0")/common.sh"
 field() { grep -m1 "^$2:" "$1" | sed "s/^$2: *//; s/px\$//; s/ .*//"; }
 
-ROWS=""; JSON_ENTRIES=""
+ROWS=""; JSON_ENTRIES=""; PICS=""
 for scene in $SCENES; do
   scene="$(cd "$scene" && pwd)"; sname="$(basename "$scene")"
   imgs="$scene/images"; [[ -d "$imgs" ]] || imgs="$scene"
@@ -125,6 +125,28 @@ for scene in $SCENES; do
         rerr=$(field "$a" "Median rotation error")
       fi
     fi
+    # Pictures a user checking a reconstruction looks at first: the pairs with the most and
+    # the fewest verified inliers (draw_matches), and the first image's keypoints.
+    if [[ -f "$db" && -n "$ipairs" ]]; then
+      mkdir -p "$w/pictures"
+      PICS+="- $sname / $method:"
+      for order in DESC ASC; do
+        row=$(sqlite3 -separator '|' "$db" "SELECT a.name, b.name, t.rows FROM two_view_geometries t JOIN images a ON a.image_id = t.pair_id / 2147483647 JOIN images b ON b.image_id = t.pair_id % 2147483647 ORDER BY t.rows $order, t.pair_id LIMIT 1;" 2>/dev/null || true)
+        [[ -n "$row" ]] || continue
+        IFS='|' read -r n1 n2 ninl <<< "$row"
+        tag=$([[ $order == DESC ]] && echo most || echo fewest)
+        if "$HDD" draw_matches --database_path "$db" --image_path "$imgs" --image_name1 "$n1" \
+             --image_name2 "$n2" --output_path "$w/pictures/matches_$tag.png" >> "$log" 2>&1; then
+          PICS+=" [$tag inliers: $n1 - $n2 ($ninl)]($sname/$method/pictures/matches_$tag.png)"
+        fi
+      done
+      first=$(head -1 "$w/image_list.txt")
+      if "$HDD" draw_keypoints --database_path "$db" --image_path "$imgs" --image_names "$first" \
+           --output_path "$w/pictures/keypoints" >> "$log" 2>&1; then
+        PICS+=" [keypoints of $first]($sname/$method/pictures/keypoints/$first.png)"
+      fi
+      PICS+=$'\n'
+    fi
     label="$method"; [[ "$method" == hddnet && "$UNTRAINED" == 1 ]] && label="hddnet (UNTRAINED model: smoke run)"
     ROWS+="| $sname | $label | $nimg | ${reg:--} | ${pts:--} | ${obs:--} | ${tl:--} | ${opi:--} | ${rep:--} | ${ipairs:--} | ${imatches:--} | ${perr:--} | ${rerr:--} | ${t_ext:--} | ${t_match:--} | ${t_ver:--} | ${t_map:--} | $status |"$'\n'
     model_json="null"; [[ -f "$w/model.json" ]] && model_json=$(cat "$w/model.json")
@@ -151,6 +173,15 @@ done
   echo "similarity (rotation: chordal mean of the camera orientations; scale and translation: least"
   echo "squares over the camera centres); position error as a percentage of the scene size (the largest"
   echo "distance between two ground-truth camera centres). Times are wall-clock seconds of each stage."
+  if [[ -n "$PICS" ]]; then
+    echo
+    echo "## Pictures"
+    echo
+    echo 'Verified inlier matches in one colour, the raw matches that failed verification in another'
+    echo '(`hddnet_colmap draw_matches`); keypoints scaled by scale, coloured by score (`draw_keypoints`).'
+    echo
+    printf "%s" "$PICS"
+  fi
 } > "$OUT/results.md"
 printf '[\n%s\n]\n' "$JSON_ENTRIES" > "$OUT/results.json"
 cat "$OUT/results.md"
