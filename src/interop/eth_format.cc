@@ -2,6 +2,7 @@
 
 #include <cstring>
 #include <filesystem>
+#include <map>
 #include <limits>
 
 #include "database/database.h"
@@ -102,20 +103,17 @@ EthExportSummary ExportEthBenchmarkFiles(const EthExportOptions& options) {
     ++s.num_images;
   }
   if (options.export_matches) {
-    for (size_t i = 0; i < images.size(); ++i) {
-      for (size_t j = i + 1; j < images.size(); ++j) {
-        // The smaller id first: the benchmark's importer does not swap columns.
-        const ImageRecord& a = images[i].image_id < images[j].image_id ? images[i] : images[j];
-        const ImageRecord& b = images[i].image_id < images[j].image_id ? images[j] : images[i];
-        if (!db->ExistsMatches(a.image_id, b.image_id)) continue;
-        const FeatureMatches matches = db->ReadMatches(a.image_id, b.image_id);
-        EthMatrixUint32 m;
-        m.rows = ToInt32(matches.size(), a.name);
-        m.cols = 2;
-        for (const auto& [x, y] : matches) m.data.insert(m.data.end(), {x, y});
-        WriteEthMatrix((out / "matches" / (a.name + "---" + b.name + ".bin")).string(), m);
-        ++s.num_pairs;
-      }
+    std::map<image_t, std::string> names;
+    for (const auto& image : images) names[image.image_id] = image.name;
+    // (smaller id, larger id): the benchmark's importer does not swap columns.
+    for (const auto& [a, b] : db->ReadMatchedPairs()) {
+      const FeatureMatches matches = db->ReadMatches(a, b);
+      EthMatrixUint32 m;
+      m.rows = ToInt32(matches.size(), names.at(a));
+      m.cols = 2;
+      for (const auto& [x, y] : matches) m.data.insert(m.data.end(), {x, y});
+      WriteEthMatrix((out / "matches" / (names.at(a) + "---" + names.at(b) + ".bin")).string(), m);
+      ++s.num_pairs;
     }
   }
   return s;

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <functional>
 #include <set>
 
@@ -184,26 +185,22 @@ HlocSummary ExportHlocFiles(const HlocExportOptions& options) {
   {
     Handle file(H5Fcreate(mtmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
     HDDNET_CHECK(file.ok(), "cannot create HDF5 file '", mtmp, "'");
-    const auto images = db->ReadAllImages();
-    for (size_t i = 0; i < images.size(); ++i) {
-      for (size_t j = i + 1; j < images.size(); ++j) {
-        const auto& a = images[i];
-        const auto& b = images[j];
-        if (!db->ExistsMatches(a.image_id, b.image_id)) continue;
-        const FeatureMatches m = db->ReadMatches(a.image_id, b.image_id);
-        std::vector<int32_t> matches0(db->NumKeypoints(a.image_id), -1);
-        std::vector<float> scores0(matches0.size(), 0.0f);
-        for (const auto& [x, y] : m) {
-          matches0.at(x) = static_cast<int32_t>(y);
-          scores0.at(x) = 1.0f;  // the database keeps no match scores
-        }
-        const std::string g = HlocPairKey(a.name, b.name) + "/";
-        WriteDataset(file.get(), g + "matches0", {matches0.size()}, H5T_STD_I32LE,
-                     H5T_NATIVE_INT32, matches0.data(), mtmp);
-        WriteDataset(file.get(), g + "matching_scores0", {scores0.size()}, H5T_IEEE_F32LE,
-                     H5T_NATIVE_FLOAT, scores0.data(), mtmp);
-        ++s.num_pairs;
+    std::map<image_t, std::string> names;
+    for (const auto& image : db->ReadAllImages()) names[image.image_id] = image.name;
+    for (const auto& [a, b] : db->ReadMatchedPairs()) {  // (smaller id, larger id)
+      const FeatureMatches m = db->ReadMatches(a, b);
+      std::vector<int32_t> matches0(db->NumKeypoints(a), -1);
+      std::vector<float> scores0(matches0.size(), 0.0f);
+      for (const auto& [x, y] : m) {
+        matches0.at(x) = static_cast<int32_t>(y);
+        scores0.at(x) = 1.0f;  // the database keeps no match scores
       }
+      const std::string g = HlocPairKey(names.at(a), names.at(b)) + "/";
+      WriteDataset(file.get(), g + "matches0", {matches0.size()}, H5T_STD_I32LE,
+                   H5T_NATIVE_INT32, matches0.data(), mtmp);
+      WriteDataset(file.get(), g + "matching_scores0", {scores0.size()}, H5T_IEEE_F32LE,
+                   H5T_NATIVE_FLOAT, scores0.data(), mtmp);
+      ++s.num_pairs;
     }
   }
   fs::rename(mtmp, options.matches_path);
