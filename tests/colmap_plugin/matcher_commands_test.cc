@@ -6,6 +6,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <map>
 #include <random>
 
@@ -297,7 +298,7 @@ TEST(MatcherCommands, SlurmPipelineOnALocalClusterEqualsTheSingleRun) {
   const std::string run_log = (dir / "pipeline.log").string();
   const int code = std::system(
       ("SLURM_CONF=" + cluster + "/slurm.conf bash " + scripts + "sharded_pipeline.sh --image_path " +
-       images + " --output_path " + out + " --extract_shards 3 --match_shards 2 --hddnet_colmap " +
+       images + " --output_path " + out + " --extract_shards 4 --match_shards 4 --hddnet_colmap " +
        HDDNET_COLMAP_EXE + " --extract_args '" + xargs + "' --match_args '" + margs +
        "' --wait > " + run_log + " 2>&1")
           .c_str());
@@ -311,6 +312,16 @@ TEST(MatcherCommands, SlurmPipelineOnALocalClusterEqualsTheSingleRun) {
   }
   EXPECT_EQ(a.matches, b.matches);
   EXPECT_EQ(a.verified.size(), b.verified.size());
+  int same_features = 0;
+  for (const auto& [name, f] : a.features)
+    same_features += b.features.count(name) && SameKeypoints(f.first, b.features.at(name).first) &&
+                     f.second == b.features.at(name).second;
+  // For the committed log (scripts/slurm/results/): what was compared and found equal.
+  std::cout << "SLURM: 4 extraction + 4 matching array tasks; " << same_features << " of "
+            << a.features.size() << " images with identical keypoints and descriptors, "
+            << (a.matches == b.matches ? a.matches.size() : 0) << " of " << a.matches.size()
+            << " pairs with identical raw matches, " << b.verified.size() << " of "
+            << a.verified.size() << " pairs verified; logs in " << out << "/logs\n";
 }
 
 TEST(SfmCommands, ModelAnalyzerTextJsonAndPoseErrors) {
