@@ -151,6 +151,29 @@ triangulate() {  # db model_dir
   "$COLMAP" model_analyzer --path "$2" > "$2/analysis.log" 2>&1 || true
 }
 
+# The first query beside the reference image it shares the most verified inliers with
+# (draw_matches), and its keypoints: what a user checking a failed query looks at first.
+PICS=""
+draw_pictures() {  # method db method_dir
+  local q row n1 n2 ninl rel
+  q=$(awk 'NF && $1 !~ /^#/ { print $1; exit }' "$QUERIES")
+  [[ -n "$q" && -f "$2" ]] || return 0
+  mkdir -p "$3/pictures"
+  rel="${3#"$W"/}/pictures"
+  PICS+="- $1:"
+  row=$(sqlite3 -separator '|' "$2" "SELECT a.name, b.name, t.rows FROM two_view_geometries t JOIN images a ON a.image_id = t.pair_id / 2147483647 JOIN images b ON b.image_id = t.pair_id % 2147483647 WHERE a.name = '${q//\'/\'\'}' OR b.name = '${q//\'/\'\'}' ORDER BY t.rows DESC, t.pair_id LIMIT 1;" 2>/dev/null || true)
+  if [[ -n "$row" ]]; then
+    IFS='|' read -r n1 n2 ninl <<< "$row"
+    "$HDD" draw_matches --database_path "$2" --image_path "$IMAGES" --image_name1 "$n1" --image_name2 "$n2" \
+      --output_path "$3/pictures/query_matches.png" >> "$LOG" 2>&1 &&
+      PICS+=" [query $q with its best reference ($n1 - $n2, $ninl inliers)]($rel/query_matches.png)"
+  fi
+  "$HDD" draw_keypoints --database_path "$2" --image_path "$IMAGES" --image_names "$q" \
+    --output_path "$3/pictures/keypoints" >> "$LOG" 2>&1 &&
+    PICS+=" [keypoints of $q]($rel/keypoints/$q.png)"
+  PICS+=$'\n'
+}
+
 HDB="$W/hddnet/database.db"; SDB="$W/sift/database.db"
 if [[ " $METHODS " == *" hddnet "* ]]; then
   m="$W/hddnet"; rm -rf "$m"; mkdir -p "$m"; status=ok
@@ -184,6 +207,7 @@ if [[ " $METHODS " == *" hddnet "* ]]; then
       --Localizer.num_threads "$THREADS" --Localizer.max_error "$MAXERR"
     t4=$(now)
     evaluate "$m/poses.txt" "$m/reference_model" "$m/evaluation.json"
+    draw_pictures "hddnet$label" "$HDB" "$m"
     add_row "hddnet$label" native "$(elapsed $t0 $t1)" "$(elapsed $t1 $t2)" "$(elapsed $t2 $t3)" \
       "$(elapsed $t3 $t4)" "$m/poses.txt" "$m/reference_model" "$m/evaluation.json" "$status"
   fi
@@ -218,6 +242,7 @@ if [[ " $METHODS " == *" sift "* ]]; then
   stage "$LOG" "$COLMAP" model_converter --input_path "$m/final" --output_path "$m/final_txt" --output_type TXT
   model_poses "$m/final_txt" "$m/poses.txt"
   evaluate "$m/poses.txt" "$m/reference_model" "$m/evaluation.json"
+  draw_pictures sift "$SDB" "$m"
   add_row sift image_registrator "$(elapsed $t0 $t1)" "$(elapsed $t1 $t2)" "$(elapsed $t2 $t3)" \
     "$(elapsed $t3 $t4)" "$m/poses.txt" "$m/reference_model" "$m/evaluation.json" ok
   # The same database and model, localised natively: the localiser benchmark.
@@ -244,6 +269,14 @@ fi
   echo "of the reference model's median camera-to-point distance. A query without a pose counts as a"
   echo "failure. The native localiser gives every query a pose (a fallback is the best-matching reference"
   echo "image's pose); image_registrator drops the queries it cannot register. Times are wall-clock seconds."
+  if [[ -n "$PICS" ]]; then
+    echo
+    echo "## Pictures"
+    echo
+    echo "Verified inlier matches in one colour, raw matches that failed verification in another."
+    echo
+    printf "%s" "$PICS"
+  fi
 } > "$W/results.md"
 printf '[\n%s\n]\n' "$JSON" > "$W/results.json"
 cat "$W/results.md"
