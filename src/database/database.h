@@ -1,6 +1,7 @@
 #pragma once
-// A COLMAP 3.8 database (SQLite) reader/writer that needs no COLMAP headers: the
-// Debian colmap package ships only the executable, so the schema is reimplemented.
+// A COLMAP database (SQLite) reader/writer that needs no COLMAP headers: the Debian
+// colmap package ships only the executable, so the schema is reimplemented. New files get
+// COLMAP 3.8's schema; 3.10 to 4.x databases are written in their own layout (ColmapSchema).
 //
 // Conventions (they are COLMAP 3.8's; breaking one silently corrupts a reconstruction):
 // - Pixels: the centre of the upper-left pixel is (0.5, 0.5), i.e. OpenCV/array
