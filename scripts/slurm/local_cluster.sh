@@ -71,7 +71,15 @@ export SLURM_CONF="$DIR/slurm.conf"
 slurmctld -c
 slurmd -c
 for _ in $(seq 60); do
-  if sinfo -h -o %T 2>/dev/null | grep -Eq '^(idle|mixed|allocated)'; then echo "SLURM_CONF=$SLURM_CONF"; exit 0; fi
+  if sinfo -h -o %T 2>/dev/null | grep -Eq '^(idle|mixed|allocated)'; then
+    # Up is not enough: the node must also run a job (slurmstepd, credentials).
+    if timeout 60 sbatch --wait -o "$DIR/probe.log" --wrap true > /dev/null 2>&1; then
+      echo "SLURM_CONF=$SLURM_CONF"; exit 0
+    fi
+    echo "local_cluster.sh: the node is up but did not run a trivial job; logs in $DIR" >&2
+    tail -5 "$DIR/slurmctld.log" "$DIR/slurmd.log" >&2 || true
+    exit 1
+  fi
   sleep 1
 done
 echo "local_cluster.sh: the node did not come up; logs in $DIR" >&2

@@ -297,7 +297,8 @@ TEST(MatcherCommands, SlurmPipelineOnALocalClusterEqualsTheSingleRun) {
   const std::string out = (dir / "out").string();
   const std::string run_log = (dir / "pipeline.log").string();
   const int code = std::system(
-      ("SLURM_CONF=" + cluster + "/slurm.conf bash " + scripts + "sharded_pipeline.sh --image_path " +
+      ("SLURM_CONF=" + cluster + "/slurm.conf timeout 480 bash " + scripts +
+       "sharded_pipeline.sh --image_path " +
        images + " --output_path " + out + " --extract_shards 4 --match_shards 4 --hddnet_colmap " +
        HDDNET_COLMAP_EXE + " --extract_args '" + xargs + "' --match_args '" + margs +
        "' --wait > " + run_log + " 2>&1")
