@@ -6,9 +6,9 @@
 # the input is saved under <build>/fuzz-artifacts/ and its path printed.
 #   scripts/fuzz.sh [--seconds N] [--runs R] [--seed S] [--build DIR] [--report FILE] [target...]
 # Defaults: 20 s per target, libFuzzer seed 1, build-fuzz, all targets. --runs R stops each
-# target after R inputs: with a fixed seed and a fresh corpus that run is the same on every
-# machine (the test command uses it, so CI replays what passed here; --seconds then only
-# caps it). --seed 0 draws a new seed each run, for exploring. Needs clang and libclang-rt-14-dev
+# target after R inputs: with a fixed seed and a fresh corpus that run is nearly the same
+# on every machine, unlike a time bound (the test command uses it; --seconds then only caps
+# it). --seed 0 draws a new seed each run, for exploring. Needs clang and libclang-rt-14-dev
 # (scripts/install_deps.sh). Longer runs: --seconds 3600; the corpus grows in
 # <build>/fuzz-corpus/<target>/ and is reused by the next run.
 set -euo pipefail

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Builds (Release) and runs the whole test suite, then each fuzzer for 60000 inputs
-# ($HDDNET_FUZZ_RUNS) from seed 1: the same inputs on every machine, 10-30 s a target here. Needs the dependencies of scripts/install_deps.sh.
+# ($HDDNET_FUZZ_RUNS) from seed 1: nearly the same inputs on every machine, 7-79 s a target here. Needs the dependencies of scripts/install_deps.sh.
 # Usage: scripts/test.sh [build-dir]
 set -euo pipefail
 cd "$(dirname "$0")/.."
