@@ -61,8 +61,10 @@ void Merge(const DatabaseMergeOptions& o, const std::vector<std::unique_ptr<Data
   // Every image by name, from the first input that has it with features (or at all).
   std::map<std::string, Source> sources;
   std::map<std::string, int> copies;
+  std::vector<std::vector<ImageRecord>> images(in.size());  // each input's, read once
+  for (size_t i = 0; i < in.size(); ++i) images[i] = in[i]->ReadAllImages();
   for (size_t i = 0; i < in.size(); ++i) {
-    for (const ImageRecord& image : in[i]->ReadAllImages()) {
+    for (const ImageRecord& image : images[i]) {
       ++copies[image.name];
       auto it = sources.find(image.name);
       if (it == sources.end() ||
@@ -74,7 +76,7 @@ void Merge(const DatabaseMergeOptions& o, const std::vector<std::unique_ptr<Data
   }
   // Copies elsewhere must agree with the source.
   for (size_t i = 0; i < in.size(); ++i) {
-    for (const ImageRecord& image : in[i]->ReadAllImages()) {
+    for (const ImageRecord& image : images[i]) {
       const Source& src = sources.at(image.name);
       if (src.input == i) continue;
       const Database& a = *in[src.input];
@@ -143,7 +145,7 @@ void Merge(const DatabaseMergeOptions& o, const std::vector<std::unique_ptr<Data
     }
   }
   for (size_t i = 0; i < in.size(); ++i)
-    for (const ImageRecord& image : in[i]->ReadAllImages())
+    for (const ImageRecord& image : images[i])
       image_ids[i][image.image_id] = new_id_of.at(image.name);
 
   for (size_t i = 0; i < in.size(); ++i) {
