@@ -1,8 +1,6 @@
 # Benchmarks: scripts over the installed commands (bench/*.sh), and a per-stage profile
 # of extraction (not installed; bench/extraction_bench.sh documents how to call it).
-add_executable(hddnet_extraction_profile extraction_profile.cc
-  ${PROJECT_SOURCE_DIR}/colmap_plugin/option_manager.cc)
-target_include_directories(hddnet_extraction_profile PRIVATE ${PROJECT_SOURCE_DIR})
+add_executable(hddnet_extraction_profile extraction_profile.cc)
 target_link_libraries(hddnet_extraction_profile PRIVATE hddnet_core hddnet_training
-  Boost::program_options)
+  hddnet_option_manager)
 target_compile_options(hddnet_extraction_profile PRIVATE ${HDDNET_WARNINGS})

@@ -5,17 +5,23 @@ foreach(module util image database nets features synth matching pairing geometry
   add_subdirectory(${module})
 endforeach()
 
+# hddnet_core_no_torch is all of it but the networks: loading LibTorch costs 0.65 s at every
+# start, so the commands that never run a network link this alone.
+add_library(hddnet_core_no_torch INTERFACE)
+target_link_libraries(hddnet_core_no_torch INTERFACE
+  hddnet_util hddnet_image hddnet_database hddnet_feature_options hddnet_synth hddnet_matching
+  hddnet_pairing hddnet_geometry hddnet_sfm hddnet_localization hddnet_visualization
+  hddnet_interop hddnet_matching_controller)
 add_library(hddnet_core INTERFACE)
 target_link_libraries(hddnet_core INTERFACE
-  hddnet_util hddnet_image hddnet_database hddnet_nets hddnet_features hddnet_synth
-  hddnet_matching hddnet_pairing hddnet_geometry hddnet_sfm hddnet_localization hddnet_visualization hddnet_interop hddnet_controllers)
+  hddnet_core_no_torch hddnet_nets hddnet_features hddnet_extraction_controller)
 
 # --- The installed C++ package: find_package(hddnet) gives hddnet::hddnet --------------
 # One shared library holding the extraction and database modules whole, so a consumer
 # links one file and needs OpenCV's core and Eigen headers only (its API takes cv::Mat and
 # returns Eigen matrices); LibTorch, SQLite and libexif stay private to it.
 set(HDDNET_PACKAGE_MODULES hddnet_util hddnet_image hddnet_model_format hddnet_nets
-                           hddnet_features hddnet_database)
+                           hddnet_feature_options hddnet_features hddnet_database)
 add_library(hddnet SHARED package/version.cc)
 add_library(hddnet::hddnet ALIAS hddnet)
 foreach(m ${HDDNET_PACKAGE_MODULES})

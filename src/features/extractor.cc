@@ -17,90 +17,6 @@
 
 namespace hddnet {
 
-void HDDNetExtractionOptions::Check() const {
-  HDDNET_CHECK(max_num_features > 0, "--HDDNetExtraction.max_num_features must be > 0");
-  HDDNET_CHECK(max_image_size >= 64, "--HDDNetExtraction.max_image_size must be >= 64");
-  HDDNET_CHECK(num_threads == -1 || num_threads > 0,
-               "--HDDNetExtraction.num_threads must be -1 (all cores) or > 0");
-  HDDNET_CHECK(pyramid_factor > 1.0, "--HDDNetExtraction.pyramid_factor must be > 1");
-  HDDNET_CHECK(num_levels_down >= 0 && num_levels_down <= 16,
-               "--HDDNetExtraction.num_levels_down must be in [0, 16]");
-  HDDNET_CHECK(num_levels_up >= 0 && num_levels_up <= 3,
-               "--HDDNetExtraction.num_levels_up must be in [0, 3]");
-  HDDNET_CHECK(nms_size >= 1 && nms_size % 2 == 1, "--HDDNetExtraction.nms_size must be odd");
-  HDDNET_CHECK(border_size >= 0, "--HDDNetExtraction.border_size must be >= 0");
-  HDDNET_CHECK(precision == "auto" || precision == "fp32" || precision == "bf16",
-               "--HDDNetExtraction.precision must be auto, fp32 or bf16, got '", precision, "'");
-  HDDNET_CHECK(!use_gpu || precision != "bf16",
-               "--HDDNetExtraction.precision bf16 is for the CPU (use fp32 with use_gpu)");
-  HDDNET_CHECK(!use_gpu || torch::cuda::is_available(),
-               "--HDDNetExtraction.use_gpu 1: this build's LibTorch has no CUDA device");
-}
-
-std::string HDDNetExtractionOptions::ResolvedPrecision() const {
-  if (precision != "auto") return precision;
-  if (use_gpu) return "fp32";
-  __builtin_cpu_init();
-  const bool native_bf16 =
-      __builtin_cpu_supports("avx512bf16") || __builtin_cpu_supports("amx-bf16");
-  return native_bf16 ? "bf16" : "fp32";
-}
-
-std::vector<std::string> HDDNetExtractionOptions::PresetNames() {
-  return {"default", "release", "fast"};
-}
-
-void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
-  const HDDNetExtractionOptions d;
-  max_image_size = d.max_image_size;
-  pyramid_factor = d.pyramid_factor;
-  num_levels_down = d.num_levels_down;
-  num_levels_up = d.num_levels_up;
-  single_scale = d.single_scale;
-  describe_each_level = d.describe_each_level;
-  precision = d.precision;
-  if (name == "default") return;
-  if (name == "release") {
-    num_levels_up = 1;
-    precision = "fp32";
-  } else if (name == "fast") {
-    // 0.41x the pixels of a 1600 px image. One descriptor pass on the full image instead
-    // cost viewpoint and blur accuracy for about the same time (README, presets).
-    max_image_size = 1024;
-  } else {
-    std::string known;
-    for (const auto& n : PresetNames()) known += (known.empty() ? "" : ", ") + n;
-    throw Error(Msg("--HDDNetExtraction.preset: unknown preset '", name, "' (known: ", known, ")"));
-  }
-}
-
-std::string HDDNetExtractionOptions::FeatureAffectingText() const {
-  std::ostringstream os;
-  os.precision(17);
-  os << "max_num_features=" << max_num_features << ";max_image_size=" << max_image_size
-     << ";pyramid_factor=" << pyramid_factor << ";num_levels_down=" << num_levels_down
-     << ";num_levels_up=" << num_levels_up << ";single_scale=" << single_scale
-     << ";nms_size=" << nms_size << ";border_size=" << border_size
-     << ";describe_each_level=" << describe_each_level
-     << ";subpixel_refinement=" << subpixel_refinement;
-  // Resolved, and absent at fp32: databases written before the option existed resume.
-  if (ResolvedPrecision() != "fp32") os << ";precision=" << ResolvedPrecision();
-  return os.str();
-}
-
-std::string HDDNetExtractionOptions::SchemeText() const {
-  std::ostringstream os;
-  if (single_scale) {
-    os << "single scale";
-  } else {
-    os << "pyramid x" << pyramid_factor << " (" << num_levels_up << " up, " << num_levels_down
-       << " down), descriptor " << (describe_each_level ? "on each level" : "on the input image");
-  }
-  os << ", " << (subpixel_refinement ? "sub-pixel" : "integer") << " keypoints, "
-     << ResolvedPrecision() << (precision == "auto" ? " (auto)" : "");
-  return os.str();
-}
-
 namespace {
 
 // One level of the extraction pyramid.
@@ -120,6 +36,8 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
  public:
   explicit HDDNetFeatureExtractor(const HDDNetExtractionOptions& options) : options_(options) {
     options_.Check();
+    HDDNET_CHECK(!options_.use_gpu || torch::cuda::is_available(),
+                 "--HDDNetExtraction.use_gpu 1: this build's LibTorch has no CUDA device");
     ConfigureAllocatorForLargeTensors();
     std::string path = options_.model_path;
     if (path.empty()) {

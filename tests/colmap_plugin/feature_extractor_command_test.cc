@@ -34,6 +34,38 @@ TEST(HddnetColmapCommand, HelpListsCommandsAndOptionsWithDefaults) {
   EXPECT_NE(RunHddnetColmap("feature_extractor --bogus 1").out.find("bogus"), std::string::npos);
 }
 
+// hddnet_colmap does not load LibTorch (0.65 s a process); the network commands run in
+// its helper, found beside it, and fail with a clear error where the helper is missing.
+TEST(HddnetColmapCommand, NetworkCommandsRunInTheHelperAndOthersWithoutLibTorch) {
+  const fs::path exe = HDDNET_COLMAP_EXE;
+  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "nets_helper";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string ldd = (dir / "ldd.txt").string();
+  ASSERT_EQ(std::system(("ldd " + exe.string() + " > " + ldd).c_str()), 0);
+  EXPECT_EQ(ReadFileToString(ldd).find("libtorch"), std::string::npos) << ReadFileToString(ldd);
+  ASSERT_EQ(std::system(("ldd " + (exe.parent_path() / "hddnet_colmap_nets").string() + " > " + ldd).c_str()), 0);
+  EXPECT_NE(ReadFileToString(ldd).find("libtorch"), std::string::npos);
+
+  // Through the helper: the extractor's options and the model's tensors.
+  const auto info = RunHddnetColmap("model_info");
+  EXPECT_EQ(info.code, 0) << info.out;
+  EXPECT_NE(info.out.find("tensors: OK"), std::string::npos) << info.out;
+  // The helper holds only the network commands.
+  const auto wrong = testing::RunCommand((exe.parent_path() / "hddnet_colmap_nets").string() + " localizer");
+  EXPECT_EQ(wrong.code, 2);
+  EXPECT_NE(wrong.out.find("not of its network helper"), std::string::npos) << wrong.out;
+
+  // A copy without its helper still runs the other commands, and names what is missing.
+  fs::copy_file(exe, dir / "hddnet_colmap");
+  const std::string alone = (dir / "hddnet_colmap").string();
+  EXPECT_EQ(testing::RunCommand(alone + " localizer -h").code, 0);
+  const auto missing = testing::RunCommand(alone + " feature_extractor -h");
+  EXPECT_EQ(missing.code, 1);
+  EXPECT_NE(missing.out.find("hddnet_colmap_nets"), std::string::npos) << missing.out;
+  EXPECT_NE(missing.out.find((dir / "hddnet_colmap_nets").string()), std::string::npos) << missing.out;
+}
+
 // A preset sets the scheme options' defaults (shown by -h); explicit options override it,
 // whatever their order; an unknown preset is a usage error naming the known ones.
 TEST(HddnetColmapCommand, PresetSetsDefaultsAndExplicitOptionsWin) {

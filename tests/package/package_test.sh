@@ -8,7 +8,8 @@ BUILD="$1"; SRC="$2"; TMP="$3"; HDDNET_COLMAP="$4"
 rm -rf "$TMP"; mkdir -p "$TMP"
 cmake --install "$BUILD" --prefix "$TMP/prefix" > "$TMP/install.log"
 for f in lib/libhddnet.so lib/cmake/hddnet/hddnetConfig.cmake include/hddnet/features/extractor.h \
-         share/hddnet_colmap/models/hddnet_default.hddnet bin/hddnet_colmap; do
+         share/hddnet_colmap/models/hddnet_default.hddnet bin/hddnet_colmap \
+         libexec/hddnet_colmap/hddnet_colmap_nets; do
   [ -e "$TMP/prefix/$f" ] || { echo "not installed: $f" >&2; exit 1; }
 done
 # Training runs stay out of the install tree.
@@ -17,6 +18,10 @@ if [ -e "$TMP/prefix/share/hddnet_colmap/models/training-runs" ]; then
 fi
 # The installed headers must not need LibTorch.
 if grep -rl "torch/" "$TMP/prefix/include/hddnet"; then echo "an installed header includes LibTorch" >&2; exit 1; fi
+# The installed command finds its network helper in libexec: a network command runs.
+"$TMP/prefix/bin/hddnet_colmap" model_info \
+  --model_path "$TMP/prefix/share/hddnet_colmap/models/hddnet_default.hddnet" > "$TMP/model_info.log"
+grep -q "^tensors: OK" "$TMP/model_info.log" || { cat "$TMP/model_info.log" >&2; exit 1; }
 # The source tree is moved out of reach: only the installed prefix may be used.
 cmake -S "$SRC/examples/extract_features" -B "$TMP/example" -DCMAKE_PREFIX_PATH="$TMP/prefix" \
   -DCMAKE_BUILD_TYPE=Release > "$TMP/example-configure.log"
