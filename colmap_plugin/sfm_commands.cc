@@ -10,6 +10,7 @@
 #include "colmap_plugin/commands.h"
 #include "colmap_plugin/option_manager.h"
 #include "geometry/alignment.h"
+#include "localization/reconstruction.h"
 #include "sfm/colmap_runner.h"
 #include "sfm/mapper.h"
 #include "sfm/model_analyzer.h"
@@ -87,7 +88,7 @@ int RunModelAnalyzerCommand(int argc, char** argv) {
     PrintStatistics(s);
     std::string json = "{\n  \"statistics\": " + ModelStatisticsToJson(s, 4);
     if (!ground_truth_path.empty()) {
-      const PoseErrors e = ComputePoseErrors(ReadModelPoses(exe, path, (work / "txt").string()),
+      const PoseErrors e = ComputePoseErrors(ReadModelPoses(path),
                                              ReadGroundTruthPoses(ground_truth_path));
       std::cout << "Images with ground truth: " << e.num_compared << " of " << e.num_ground_truth
                 << "\n"

@@ -9,7 +9,6 @@
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 
-#include "sfm/colmap_runner.h"
 #include "util/error.h"
 #include "util/misc.h"
 
@@ -190,22 +189,6 @@ NamedPoses ReadGroundTruthPoses(const std::string& path) {
   if (fs::is_regular_file(fs::path(path) / "images.txt"))
     return ReadColmapImagesText((fs::path(path) / "images.txt").string());
   return ReadStrechaCameras(path);
-}
-
-NamedPoses ReadModelPoses(const std::string& colmap_executable, const std::string& model_path,
-                          const std::string& work_path) {
-  namespace fs = std::filesystem;
-  HDDNET_CHECK(fs::is_directory(model_path), "model ", model_path, " is not a folder");
-  if (fs::is_regular_file(fs::path(model_path) / "images.txt"))
-    return ReadColmapImagesText((fs::path(model_path) / "images.txt").string());
-  std::error_code ec;
-  fs::create_directories(work_path, ec);
-  HDDNET_CHECK(!ec, "cannot create ", work_path, ": ", ec.message());
-  RunColmap(colmap_executable,
-            {"model_converter", "--input_path", model_path, "--output_path", work_path,
-             "--output_type", "TXT"},
-            (fs::path(work_path) / "model_converter.log").string());
-  return ReadColmapImagesText((fs::path(work_path) / "images.txt").string());
 }
 
 std::string PoseErrorsToJson(const PoseErrors& e, int indent) {

@@ -77,11 +77,6 @@ NamedPoses ReadColmapImagesText(const std::string& images_txt);
 // (images.txt) or an images.txt file.
 NamedPoses ReadGroundTruthPoses(const std::string& path);
 
-// The registered images' poses of a COLMAP model folder (binary or text): a binary model is
-// converted by `colmap model_converter --output_type TXT` into work_path first.
-NamedPoses ReadModelPoses(const std::string& colmap_executable, const std::string& model_path,
-                          const std::string& work_path);
-
 // JSON object of the summary values (not the per-image maps).
 std::string PoseErrorsToJson(const PoseErrors& e, int indent = 2);
 

@@ -490,7 +490,17 @@ Reconstruction ReadColmapModel(const std::string& dir) {
   return ReadColmapBinaryModel(d);
 }
 
-std::vector<NvmCamera> ReadNvmCameras(const std::string& path) {
+NamedPoses ReadModelPoses(const std::string& dir) {
+  NamedPoses poses;
+  for (const auto& [id, image] : ReadColmapModel(dir).images) poses[image.name] = image.pose;
+  return poses;
+}
+
+namespace {
+
+// The first model of an NVM_V3 file: its cameras and, where `points` is given, its points
+// (`x y z r g b n` then n measurements `image feature u v`).
+std::vector<NvmCamera> ParseNvm(const std::string& path, std::map<point3D_t, ModelPoint3D>* points) {
   std::istringstream in(ReadFileToString(path));
   std::string line;
   int line_no = 0;
@@ -534,7 +544,57 @@ std::vector<NvmCamera> ReadNvmCameras(const std::string& path) {
     c.pose.t = -c.pose.R * c.center;
     cameras.push_back(std::move(c));
   }
+  if (points == nullptr || !next()) return cameras;  // a file may end after its cameras
+  f = Fields(line);
+  HDDNET_CHECK(f.size() == 1, Where(path, line_no), "expected the point count alone on the line, "
+               "got ", f.size(), " fields");
+  const uint64_t m = ParseUnsigned(f[0], Where(path, line_no), "point count");
+  for (uint64_t i = 0; i < m; ++i) {
+    HDDNET_CHECK(next(), Where(path, line_no + 1), "the file ends after ", i, " of the ", m,
+                 " points it announces");
+    const std::string where = Where(path, line_no);
+    f = Fields(line);
+    HDDNET_CHECK(f.size() >= 7, where, "expected a point line 'x y z r g b n' and n "
+                 "measurements, got ", f.size(), " fields (point ", i + 1, " of ", m, ")");
+    ModelPoint3D p;
+    p.point3D_id = static_cast<point3D_t>(i + 1);
+    for (int k = 0; k < 3; ++k) p.xyz(k) = ParseDouble(f[k], where, "point coordinate");
+    for (int k = 0; k < 3; ++k) {
+      const uint64_t c = ParseUnsigned(f[3 + k], where, "colour");
+      HDDNET_CHECK(c <= 255, where, "colour ", c, " is above 255");
+      p.color[k] = static_cast<uint8_t>(c);
+    }
+    const uint64_t n = ParseUnsigned(f[6], where, "measurement count");
+    HDDNET_CHECK(f.size() == 7 + 4 * n, where, "the point announces ", n, " measurements (",
+                 7 + 4 * n, " fields), the line has ", f.size(), " fields");
+    for (uint64_t j = 0; j < n; ++j) {
+      const uint64_t image = ParseUnsigned(f[7 + 4 * j], where, "measurement image index");
+      HDDNET_CHECK(image < cameras.size(), where, "measurement ", j + 1, " names camera ", image,
+                   " of the ", cameras.size(), " cameras (indices from 0)");
+      const uint64_t feature = ParseUnsigned(f[8 + 4 * j], where, "measurement feature index");
+      ParseDouble(f[9 + 4 * j], where, "measurement x");
+      ParseDouble(f[10 + 4 * j], where, "measurement y");
+      p.track.emplace_back(static_cast<uint32_t>(image + 1), static_cast<uint32_t>(feature));
+    }
+    (*points)[p.point3D_id] = std::move(p);
+  }
   return cameras;
+}
+
+}  // namespace
+
+std::vector<NvmCamera> ReadNvmCameras(const std::string& path) { return ParseNvm(path, nullptr); }
+
+Reconstruction ReadNvmModel(const std::string& path) {
+  Reconstruction model;
+  const std::vector<NvmCamera> cameras = ParseNvm(path, &model.points3D);
+  for (size_t i = 0; i < cameras.size(); ++i) {
+    ModelImage& image = model.images[static_cast<uint32_t>(i + 1)];
+    image.image_id = static_cast<uint32_t>(i + 1);
+    image.name = cameras[i].name;
+    image.pose = cameras[i].pose;
+  }
+  return model;
 }
 
 void WriteNvmCameras(const std::string& path, const std::vector<NvmCamera>& cameras) {

@@ -72,6 +72,8 @@ void WriteColmapTextModel(const Reconstruction& reconstruction, const std::strin
 // A text or binary (cameras.bin, images.bin, points3D.bin, COLMAP's layout read natively)
 // model folder. Checked with CheckConsistency; a truncated binary file is an error naming it.
 Reconstruction ReadColmapModel(const std::string& dir);
+// The registered images' poses of a text or binary model folder, by image name.
+NamedPoses ReadModelPoses(const std::string& dir);
 
 // One camera of an NVM_V3 file: `name focal qw qx qy qz cx cy cz radial 0`, where q is the
 // world-to-camera rotation and c the camera centre, so t = -R c.
@@ -86,6 +88,12 @@ struct NvmCamera {
 // model is triangulated anew from the features). Throws Error when the header is not
 // NVM_V3, the camera count is wrong or a camera line is malformed.
 std::vector<NvmCamera> ReadNvmCameras(const std::string& path);
+// The first model of an NVM_V3 file with its points: images numbered from 1 in the file's
+// order with their poses, points numbered from 1 with tracks (image id, feature index).
+// It has no cameras (NVM gives no image sizes) and no 2D points, so it is not one for
+// CheckConsistency; covisibility needs only the tracks (Aachen's SIFT model, as hloc uses
+// it). Errors name the file and line (counts, measurement fields, camera indices).
+Reconstruction ReadNvmModel(const std::string& path);
 // Writes the cameras as an NVM_V3 file with no points (what ReadNvmCameras reads back:
 // a reference model of known poses, as a benchmark ships it). Atomic.
 void WriteNvmCameras(const std::string& path, const std::vector<NvmCamera>& cameras);

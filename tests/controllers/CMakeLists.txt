@@ -11,5 +11,5 @@ target_include_directories(controllers_colmap_test PRIVATE ${PROJECT_SOURCE_DIR}
 # full extraction -> matching -> COLMAP verification -> mapper run on a generated scene.
 hddnet_add_test(controllers_matching_test
   feature_matching_test.cc
-  LIBS hddnet_controllers hddnet_synth)
+  LIBS hddnet_controllers hddnet_localization hddnet_synth)
 target_include_directories(controllers_matching_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)

@@ -10,6 +10,7 @@
 #include "controllers/feature_extraction.h"
 #include "database/database.h"
 #include "geometry/alignment.h"
+#include "localization/reconstruction.h"
 #include "sfm/mapper.h"
 #include "synth/scene.h"
 #include "testing/blob_model.h"
@@ -284,7 +285,7 @@ TEST(FeatureMatchingPipeline, ExtractionMatchingMapperRegistersAllImages) {
   EXPECT_LT(mr.Best()->mean_reprojection_error, 1.0);
 
   const PoseErrors pe = ComputePoseErrors(
-      ReadModelPoses(COLMAP_EXECUTABLE, mr.Best()->path, (dir / "txt").string()),
+      ReadModelPoses(mr.Best()->path),
       ReadGroundTruthPoses((dir / "sparse_gt").string()));
   EXPECT_EQ(pe.num_compared, 5);
   EXPECT_LT(pe.median_relative_position_error, 0.01);
