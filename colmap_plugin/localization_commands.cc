@@ -1,6 +1,7 @@
 // hddnet_colmap localization_split / point_triangulator / pairs_from_retrieval /
 // pairs_from_covisibility / localizer / localization_evaluator: the visual-localisation
 // pipeline of the paper's Aachen Day-Night experiment (pipelines/localisation.sh runs them).
+#include <filesystem>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -154,13 +155,17 @@ int RunPairsFromCovisibility(int argc, char** argv) {
   std::string model_path, output_path;
   int num_matched = 20;
   OptionManager opts("pairs_from_covisibility");
-  opts.AddRequired("model_path", &model_path, "triangulated COLMAP model (text or binary)");
+  opts.AddRequired("model_path", &model_path,
+                   "triangulated COLMAP model (text or binary folder) or an NVM_V3 file with "
+                   "points (e.g. Aachen's aachen_cvpr2018_db.nvm)");
   opts.AddRequired("output_path", &output_path, "pair list 'name1 name2' per line");
   opts.Add("num_matched", &num_matched, "images sharing the most 3D points, per image");
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
   try {
-    const NamePairs pairs = CovisibilityNamePairs(ReadColmapModel(model_path), num_matched);
+    const bool nvm = std::filesystem::is_regular_file(model_path);
+    const NamePairs pairs = CovisibilityNamePairs(
+        nvm ? ReadNvmModel(model_path) : ReadColmapModel(model_path), num_matched);
     WriteNamePairs(output_path, pairs);
     std::cout << pairs.size() << " pairs written to " << output_path << "\n";
     return 0;

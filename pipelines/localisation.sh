@@ -20,8 +20,9 @@
 #       [--max_error 12] [--scene NAME] [--allow_untrained_model 0|1]
 #
 # Pairs: --pairs_path (e.g. Aachen's image_pairs_to_match.txt) is matched as given;
-# without it, reference pairs and query pairs are the top --num_neighbors by VLAD of the
-# HDD-Net descriptors (both methods match the same pairs). Methods: hddnet =
+# without it, reference pairs are the --num_neighbors most covisible images of an NVM
+# reference model with points (Aachen's), else, like query pairs, the top --num_neighbors
+# by VLAD of the HDD-Net descriptors (both methods match the same pairs). Methods: hddnet =
 # hddnet_colmap extraction + matching + point_triangulator + the native localizer;
 # sift = the workshop's path (colmap feature_extractor, matches_importer, point_triangulator,
 # image_registrator with --Mapper.ba_refine_* 0); sift_native = SIFT's database and model
@@ -55,7 +56,7 @@ while [[ $# -gt 0 ]]; do
     --max_error) MAXERR="$2"; shift 2 ;;
     --scene) SCENE="$2"; shift 2 ;;
     --allow_untrained_model) UNTRAINED="$2"; shift 2 ;;
-    -h|--help) sed -n '2,32p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,31p' "$0"; exit 0 ;;
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
 done
@@ -189,9 +190,18 @@ if [[ " $METHODS " == *" hddnet "* ]]; then
     t1=$(now)
     if [[ -n "$PAIRS" ]]; then cp "$PAIRS" "$W/pairs.txt"
     else
-      stage "$LOG" "$HDD" pairs_from_retrieval --database_path "$HDB" --query_list_path "$W/references.txt" \
-        --reference_list_path "$W/references.txt" --output_path "$W/pairs_reference.txt" \
-        --RetrievalMatching.num_neighbors "$NN"
+      # Reference pairs: covisibility in the reference model where it has points (Aachen's
+      # NVM, as hloc's covis pairs), else retrieval.
+      rm -f "$W/pairs_reference.txt"
+      if [[ "$REF" == *.nvm ]]; then
+        stage "$LOG" "$HDD" pairs_from_covisibility --model_path "$REF" \
+          --output_path "$W/pairs_reference.txt" --num_matched "$NN"
+      fi
+      if [[ ! -s "$W/pairs_reference.txt" ]]; then
+        stage "$LOG" "$HDD" pairs_from_retrieval --database_path "$HDB" --query_list_path "$W/references.txt" \
+          --reference_list_path "$W/references.txt" --output_path "$W/pairs_reference.txt" \
+          --RetrievalMatching.num_neighbors "$NN"
+      fi
       stage "$LOG" "$HDD" pairs_from_retrieval --database_path "$HDB" --query_list_path "$W/queries.txt" \
         --reference_list_path "$W/references.txt" --output_path "$W/pairs_query.txt" \
         --RetrievalMatching.num_neighbors "$NN"

@@ -9,6 +9,7 @@
 #include <random>
 
 #include "image/camera_models.h"
+#include "localization/pairs.h"
 #include "test_scene.h"
 #include "sfm/colmap_runner.h"
 #include "testing/colmap.h"
@@ -247,6 +248,63 @@ TEST(Nvm, MalformedFilesAreErrors) {
   EXPECT_NE(e.find(header + ":1:"), std::string::npos) << e;
 
   EXPECT_THROW(ReadNvmCameras(dir + "/missing.nvm"), Error);
+}
+
+// The points of an NVM model: tracks by image (numbered from 1 in file order) and feature;
+// what covisibility pairs are computed from.
+TEST(Nvm, ModelWithPointsGivesTracksAndCovisibility) {
+  const std::string dir = TestDir();
+  const std::string path = WriteText(dir + "/points.nvm",
+                                     "NVM_V3\n\n3\n"
+                                     "a.jpg 1 1 0 0 0 0 0 0 0 0\n"
+                                     "b.jpg 1 1 0 0 0 1 0 0 0 0\n"
+                                     "c.jpg 1 1 0 0 0 2 0 0 0 0\n"
+                                     "3\n"
+                                     "1 2 3 255 0 7 2 0 5 1.5 2.5 1 7 3.5 4.5\n"
+                                     "4 5 6 0 255 0 2 0 9 0 0 1 3 1 1\n"
+                                     "7 8 9 1 2 3 2 1 4 0 0 2 8 0 0\n"
+                                     "\n0\n");
+  const Reconstruction m = ReadNvmModel(path);
+  ASSERT_EQ(m.images.size(), 3u);
+  EXPECT_EQ(m.images.at(2).name, "b.jpg");
+  EXPECT_LT((m.images.at(2).pose.Center() - Eigen::Vector3d(1, 0, 0)).norm(), 1e-14);
+  ASSERT_EQ(m.points3D.size(), 3u);
+  const ModelPoint3D& p = m.points3D.at(1);
+  EXPECT_EQ(p.xyz, Eigen::Vector3d(1, 2, 3));
+  EXPECT_EQ(p.color, (std::array<uint8_t, 3>{255, 0, 7}));
+  EXPECT_EQ(p.track, (std::vector<std::pair<uint32_t, uint32_t>>{{1, 5}, {2, 7}}));
+  EXPECT_EQ(m.points3D.at(3).track, (std::vector<std::pair<uint32_t, uint32_t>>{{2, 4}, {3, 8}}));
+  // a-b share 2 points, b-c 1, a-c none: b is the best of both a and c.
+  EXPECT_EQ(CovisibilityNamePairs(m, 1), NamePairs({{"a.jpg", "b.jpg"}, {"c.jpg", "b.jpg"}}));
+  EXPECT_EQ(CovisibilityNamePairs(m, 5), NamePairs({{"a.jpg", "b.jpg"}, {"b.jpg", "c.jpg"}}));
+  // The cameras alone read the same from it.
+  EXPECT_EQ(ReadNvmCameras(path).size(), 3u);
+  // A file that ends after its cameras has no points.
+  EXPECT_TRUE(ReadNvmModel(WriteText(dir + "/nopoints.nvm", "NVM_V3\n1\na.jpg 1 1 0 0 0 0 0 0 0 0\n"))
+                  .points3D.empty());
+}
+
+TEST(Nvm, MalformedPointsAreErrorsNamingTheLine) {
+  const std::string dir = TestDir();
+  const std::string cams = "NVM_V3\n2\na.jpg 1 1 0 0 0 0 0 0 0 0\nb.jpg 1 1 0 0 0 0 0 0 0 0\n";
+  struct Case {
+    const char* points;
+    const char* message;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"2\n1 2 3 0 0 0 1 0 5 1 1\n", "1 of the 2 points"},        // count too high
+           {"1\n1 2 3 0 0 0 2 0 5 1 1\n", "announces 2 measurements"},  // fields vs count
+           {"1\n1 2 3 0 0 0 1 2 5 1 1\n", "names camera 2"},            // camera index
+           {"1\n1 2 3 0 300 0 1 0 5 1 1\n", "above 255"},                // colour
+           {"1\n1 2 x 0 0 0 1 0 5 1 1\n", "'x'"},                        // number
+           {"1 2\n", "point count alone"}}) {
+    const std::string path = WriteText(dir + "/bad.nvm", cams + c.points);
+    const std::string e = ErrorText([&] { ReadNvmModel(path); });
+    EXPECT_NE(e.find(path + ":"), std::string::npos) << e;
+    EXPECT_NE(e.find(c.message), std::string::npos) << c.points << " -> " << e;
+    // The cameras alone do not read the points.
+    EXPECT_EQ(ReadNvmCameras(path).size(), 2u);
+  }
 }
 
 // ---------------------------------------------------------------------------------------
