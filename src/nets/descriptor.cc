@@ -238,7 +238,10 @@ torch::Tensor HybridDescriptorImpl::TrunkOn(const torch::Tensor& x) {
     RECORD_USER_SCOPE("hddnet::descriptor.handcrafted");
     auto hc = BatchNormReluOwned(HandcraftedFeatures(x), *hc_bn_, /*relu=*/true);
     // Channels-last convolutions are 1.1-2x faster on this CPU (oneDNN's blocked layout).
-    input = torch::cat({x, hc}, 1).contiguous(torch::MemoryFormat::ChannelsLast);
+    // Concatenated straight into a channels-last tensor: no third full-size copy.
+    input = torch::empty({x.size(0), x.size(1) + hc.size(1), x.size(2), x.size(3)},
+                         hc.options().memory_format(torch::MemoryFormat::ChannelsLast));
+    torch::cat_out(input, {x, hc}, 1);
   }
   RECORD_USER_SCOPE("hddnet::descriptor.trunk");
   return trunk_->forward(input);
@@ -279,7 +282,26 @@ torch::Tensor HybridDescriptorImpl::forward(const torch::Tensor& image) {
   std::vector<torch::Tensor> levels;
   for (int l = 0; l < config_.num_levels; ++l) levels.push_back(ResizeBilinear(Level(image, l), h, w));
   RECORD_USER_SCOPE("hddnet::descriptor.fusion");
-  return fusion_->forward(torch::cat(levels, 1));
+  const int64_t max_rows =
+      std::max<int64_t>(kFusionStripMinRows, strip_pixels_ / kFusionStripDivisor / std::max<int64_t>(w, 1));
+  if (torch::GradMode::is_enabled() || strip_pixels_ <= 0 || h <= max_rows + 2 * kFusionStripHalo)
+    return fusion_->forward(torch::cat(levels, 1));
+  // Inference: the fusion on horizontal strips too. Its input, the levels' concatenation
+  // (3 x 128 channels), and its activations would otherwise be ~0.4 GB at 1600x1200. Its
+  // three 3x3 convolutions see 3 rows either side; the halo is larger, so strips equal the
+  // whole map (tested).
+  const int64_t n = (h + max_rows - 1) / max_rows;
+  const int64_t rows = (h + n - 1) / n;
+  std::vector<torch::Tensor> parts;
+  for (int64_t r0 = 0; r0 < h; r0 += rows) {
+    const int64_t r1 = std::min(h, r0 + rows);
+    const int64_t a = std::max<int64_t>(0, r0 - kFusionStripHalo);
+    const int64_t b = std::min(h, r1 + kFusionStripHalo);
+    std::vector<torch::Tensor> strip;
+    for (const auto& level : levels) strip.push_back(level.slice(2, a, b));
+    parts.push_back(fusion_->forward(torch::cat(strip, 1)).slice(2, r0 - a, r1 - a));
+  }
+  return torch::cat(parts, 2);
 }
 
 torch::Tensor SampleDescriptors(const torch::Tensor& map, const torch::Tensor& points,

@@ -30,9 +30,10 @@ class HybridDescriptorImpl : public torch::nn::Module {
 
   const DescriptorConfig& config() const { return config_; }
   // Inference (no autograd) runs the hand-crafted block and trunk on horizontal strips
-  // of about this many pixels (at least kStripMinRows rows); 0 = whole levels.
+  // of about this many pixels (at least kStripMinRows rows), and the fusion on strips of
+  // the 1/4-resolution map; 0 = whole levels. The extractor sets it
+  // (HDDNetExtractionOptions::strip_pixels).
   void set_strip_pixels(int64_t pixels) { strip_pixels_ = pixels; }
-  static constexpr int64_t kDefaultStripPixels = 1 << 19;
 
  private:
   torch::Tensor Level(const torch::Tensor& image, int level);
@@ -40,13 +41,18 @@ class HybridDescriptorImpl : public torch::nn::Module {
   torch::Tensor TrunkOn(const torch::Tensor& normalized_level);
   static constexpr int64_t kStripMinRows = 64;
   static constexpr int64_t kStripHalo = 16;  // > the receptive-field radius, 3 + 11 px
+  // The fusion's strips, in rows of the 1/4-resolution map: about strip_pixels_ / 8
+  // positions (it has ~4x the channels of a full-resolution trunk strip, on 1/16 the area).
+  static constexpr int64_t kFusionStripMinRows = 16;
+  static constexpr int64_t kFusionStripDivisor = 8;
+  static constexpr int64_t kFusionStripHalo = 4;  // > the fusion's radius, 3 rows
   static constexpr int64_t kStride = DescriptorConfig::kStride;
   DescriptorConfig config_;
   torch::Tensor filters_;  // buffer: the oriented filter bank
   torch::nn::BatchNorm2d hc_bn_{nullptr};
   torch::nn::Sequential trunk_{nullptr};
   torch::nn::Sequential fusion_{nullptr};
-  int64_t strip_pixels_ = kDefaultStripPixels;
+  int64_t strip_pixels_ = 0;
 };
 TORCH_MODULE(HybridDescriptor);
 
