@@ -83,7 +83,7 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
   e->ApplyPreset(extraction_preset_);
   Add("HDDNetExtraction.preset", &extraction_preset_,
       "default | release (the authors' pyramid, 1 level up, fp32) | fast (the default "
-      "at max_image_size 1024): sets max_image_size, the pyramid, describe_each_level and "
+      "at max_image_size 896): sets max_image_size, the pyramid, describe_each_level and "
       "precision");
   Add("HDDNetExtraction.max_num_features", &e->max_num_features, "keypoints per image");
   Add("HDDNetExtraction.max_image_size", &e->max_image_size,
@@ -108,6 +108,9 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
       "the networks' convolutions in bfloat16");
   Add("HDDNetExtraction.nms_size", &e->nms_size, "non-maximum suppression window (odd, px)");
   Add("HDDNetExtraction.border_size", &e->border_size, "border without keypoints (px)");
+  Add("HDDNetExtraction.strip_pixels", &e->strip_pixels,
+      "the descriptor runs on strips of about this many pixels: less bounds memory, "
+      "below ~262144 at some cost in time; same features (0: whole levels)");
   AddBool("HDDNetExtraction.allow_untrained_model", &e->allow_untrained_model,
           "accept a model with random weights (smoke tests only)");
 }

@@ -21,6 +21,7 @@ void HDDNetExtractionOptions::Check() const {
                "--HDDNetExtraction.num_levels_up must be in [0, 3]");
   HDDNET_CHECK(nms_size >= 1 && nms_size % 2 == 1, "--HDDNetExtraction.nms_size must be odd");
   HDDNET_CHECK(border_size >= 0, "--HDDNetExtraction.border_size must be >= 0");
+  HDDNET_CHECK(strip_pixels >= 0, "--HDDNetExtraction.strip_pixels must be >= 0 (0: whole levels)");
   HDDNET_CHECK(precision == "auto" || precision == "fp32" || precision == "bf16",
                "--HDDNetExtraction.precision must be auto, fp32 or bf16, got '", precision, "'");
   HDDNET_CHECK(!use_gpu || precision != "bf16",
@@ -54,9 +55,11 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
     num_levels_up = 1;
     precision = "fp32";
   } else if (name == "fast") {
-    // 0.41x the pixels of a 1600 px image. One descriptor pass on the full image instead
-    // cost viewpoint and blur accuracy for about the same time (README, presets).
-    max_image_size = 1024;
+    // 0.31x the pixels of a 1600 px image: 0.90-0.96x COLMAP SIFT's time there, where
+    // 1024 took 1.10-1.17x (bench/results/extraction-2026-12-18.md). One descriptor pass
+    // on the full image instead cost viewpoint and blur accuracy for about the same time
+    // (README, presets).
+    max_image_size = 896;
   } else {
     std::string known;
     for (const auto& n : PresetNames()) known += (known.empty() ? "" : ", ") + n;

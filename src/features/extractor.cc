@@ -58,6 +58,7 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     }
     bf16_ = options_.ResolvedPrecision() == "bf16";
     model_->eval();
+    model_->descriptor->set_strip_pixels(options_.strip_pixels);
     nets::FoldBatchNorm(model_);
     if (options_.use_gpu) {
       device_ = torch::Device(torch::kCUDA);

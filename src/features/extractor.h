@@ -50,6 +50,12 @@ struct HDDNetExtractionOptions {
   std::string precision = "auto";
   // The precision "auto" resolves to on this machine ("fp32" or "bf16").
   std::string ResolvedPrecision() const;
+  // The descriptor runs on horizontal strips of about this many pixels of a level (its
+  // hand-crafted block and trunk; the fusion on the matching 1/4-resolution strips):
+  // peak memory grows with it, and strips below ~2^18 pixels of a 1600 px level pay
+  // their 16-row halos in time. The features are the same at any value (tested); 0 =
+  // whole levels.
+  int64_t strip_pixels = 1 << 19;
   int nms_size = 15;     // odd, window side in pixels of each level
   int border_size = 15;  // pixels of each level's border without keypoints
   // Refuse models with random weights unless this is set (tests, smoke runs).
@@ -59,7 +65,7 @@ struct HDDNetExtractionOptions {
   // precision options:
   //   "default": the defaults above;
   //   "release": the authors' extraction (1 level up, descriptor on each level, fp32);
-  //   "fast":    the default on images downscaled to 1024 px (max_image_size 1024).
+  //   "fast":    the default on images downscaled to 896 px (max_image_size 896).
   // Other options keep their values. Throws Error naming the known presets.
   void ApplyPreset(const std::string& name);
   static std::vector<std::string> PresetNames();

@@ -167,6 +167,30 @@ TEST(Extractor, SharedDescriptorMapKeepsKeypointsAndBaseLevelDescriptors) {
   EXPECT_GT(other, 0);
 }
 
+// The memory bound: the descriptor on strips gives the whole levels' features.
+TEST(Extractor, StripsGiveTheFeaturesOfWholeLevels) {
+  auto o = TestOptions();
+  o.num_levels_down = 2;
+  o.precision = "fp32";
+  const cv::Mat img = BlobImage(320, 240, {{50, 40, 2.0}, {210, 170, 5.0}, {160, 120, 3.0},
+                                           {290, 60, 2.5}, {40, 200, 4.0}});
+  FeatureKeypoints whole_k, strip_k;
+  FeatureDescriptors whole_d, strip_d;
+  o.strip_pixels = 0;
+  FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &whole_k, &whole_d);
+  o.strip_pixels = 64 * 320;  // 64-row strips: 3 on the first level, 2 on the second
+  FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &strip_k, &strip_d);
+  ASSERT_GT(whole_k.size(), 3u);
+  ASSERT_EQ(whole_k.size(), strip_k.size());
+  for (size_t i = 0; i < whole_k.size(); ++i) {
+    EXPECT_EQ(whole_k[i].x, strip_k[i].x);
+    EXPECT_EQ(whole_k[i].y, strip_k[i].y);
+  }
+  EXPECT_LT((whole_d - strip_d).cwiseAbs().maxCoeff(), 1e-5);
+  o.strip_pixels = -1;
+  EXPECT_THROW(o.Check(), Error);
+}
+
 TEST(Extractor, DownscaledImagesMapBackToFullResolution) {
   auto o = TestOptions();
   o.single_scale = true;
@@ -283,7 +307,7 @@ TEST(ExtractionOptions, PresetsSetTheSchemeOnly) {
   o.ApplyPreset("fast");
   EXPECT_EQ(o.num_levels_up, 0);
   EXPECT_TRUE(o.describe_each_level);
-  EXPECT_EQ(o.max_image_size, 1024);
+  EXPECT_EQ(o.max_image_size, 896);
   o.ApplyPreset("default");
   const HDDNetExtractionOptions d;
   EXPECT_EQ(o.num_levels_up, d.num_levels_up);
