@@ -5,7 +5,8 @@
 #   images:       images per run (default 4); generated scenes unless image-folder is given
 #   model-file:   default: the shipped model, or an untrained one (same speed) without it
 #   image-folder: real images to use instead (the first `images` files, as they are)
-# Environment: THREADS (2), SIZES ("1600x1200"), PRESETS ("default fast release"),
+# Environment: THREADS (2), SIZES ("1600x1200"), PRESETS ("default fast release"; an entry
+# may change options of its preset: "fast,max_image_size=896,strip_pixels=262144"),
 # FEATURES (2048). Whole process under /usr/bin/time: start-up, reading and database
 # writes included. Writes a Markdown table to stdout; every round is one row per method.
 set -euo pipefail
@@ -50,11 +51,16 @@ for SIZE in $SIZES; do
         --SiftExtraction.num_threads "$THREADS" --SiftExtraction.max_num_features "$FEATURES")
     printf "| %s | %d | COLMAP SIFT (CPU) | %.2f | %d | 1.00 |\n" "$SIZE" "$ROUND" \
         "$(echo "$SIFT_S / $N" | bc -l)" $((SIFT_KB / 1024))
-    for PRESET in $PRESETS; do
-      read -r S KB < <(TIME "$HC" feature_extractor --database_path "$WORK/hddnet_$PRESET.db" \
+    for SPEC in $PRESETS; do
+      # SPEC: a preset, then options of it to change: "fast,max_image_size=896".
+      IFS=, read -r -a PARTS <<< "$SPEC"
+      PRESET="${PARTS[0]}"; EXTRA=()
+      for KV in "${PARTS[@]:1}"; do EXTRA+=(--HDDNetExtraction."${KV%%=*}" "${KV#*=}"); done
+      read -r S KB < <(TIME "$HC" feature_extractor --database_path "$WORK/hddnet_$SPEC.db" \
           --image_path "$IMAGES" "${MODEL_ARGS[@]}" --HDDNetExtraction.preset "$PRESET" \
-          --HDDNetExtraction.num_threads "$THREADS" --HDDNetExtraction.max_num_features "$FEATURES")
-      printf "| %s | %d | hddnet, preset %s | %.2f | %d | %.2f |\n" "$SIZE" "$ROUND" "$PRESET" \
+          --HDDNetExtraction.num_threads "$THREADS" --HDDNetExtraction.max_num_features "$FEATURES" \
+          "${EXTRA[@]}")
+      printf "| %s | %d | hddnet, preset %s | %.2f | %d | %.2f |\n" "$SIZE" "$ROUND" "$SPEC" \
           "$(echo "$S / $N" | bc -l)" $((KB / 1024)) "$(echo "$S / $SIFT_S" | bc -l)"
     done
   done

@@ -78,7 +78,7 @@ TEST(HddnetColmapCommand, PresetSetsDefaultsAndExplicitOptionsWin) {
   EXPECT_NE(rel.out.find("--HDDNetExtraction.precision arg (=fp32)"), std::string::npos);
   const auto fast = RunHddnetColmap(
       "feature_extractor --HDDNetExtraction.num_levels_up 2 -h --HDDNetExtraction.preset=fast");
-  EXPECT_NE(fast.out.find("--HDDNetExtraction.max_image_size arg (=1024)"), std::string::npos);
+  EXPECT_NE(fast.out.find("--HDDNetExtraction.max_image_size arg (=896)"), std::string::npos);
   // -h prints defaults; the explicit value is what the run would use (parsed, not shown):
   // check it through a run that fails on it instead.
   const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "preset_command";
