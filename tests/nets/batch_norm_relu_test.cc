@@ -59,7 +59,9 @@ TEST_P(BatchNormReluTest, EqualsBatchNormThenRelu) {
   EXPECT_EQ(y_fused.is_contiguous(torch::MemoryFormat::ChannelsLast), channels_last);
   const double tol = bf16 ? 1e-2 : 1e-5;
   EXPECT_LT(RelErr(y_fused.to(torch::kFloat32), y_ref), tol);
-  if (relu) EXPECT_GT((y_ref == 0).sum().item<int64_t>(), 0);  // the mask matters here
+  if (relu) {
+    EXPECT_GT((y_ref == 0).sum().item<int64_t>(), 0);  // the mask matters here
+  }
 
   auto g = torch::randn(y_ref.sizes());
   (y_fused.to(torch::kFloat32) * g).sum().backward();
