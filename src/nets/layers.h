@@ -2,7 +2,15 @@
 // Building blocks shared by the detector and the descriptor.
 #include <torch/torch.h>
 
+#include <string>
+
 namespace hddnet::nets {
+
+// While a profiler runs, each learned convolution (ConvBlock) also records an empty
+// scope named kFlopScopePrefix + its floating-point operations (2 per multiply-add), so
+// that the profile (training/op_profile) can give each stage's achieved GFLOP/s. Nothing
+// is built or recorded otherwise.
+inline constexpr const char* kFlopScopePrefix = "hddnet::flops=";
 
 // conv -> [batch-norm] -> [ReLU], foldable: after Fold() the batch-norm's affine map is
 // merged into the conv's weight and bias (inference only).

@@ -3,10 +3,12 @@
 #include <torch/csrc/autograd/profiler_legacy.h>
 
 #include <algorithm>
+#include <cstring>
 #include <iomanip>
 #include <map>
 #include <sstream>
 
+#include "nets/layers.h"
 #include "util/timer.h"
 
 namespace hddnet::training {
@@ -20,6 +22,7 @@ struct Open {
   uint64_t handle;
   double start_us;
   double child_us = 0;
+  double flops = 0;  // inclusive
 };
 
 // Folds one thread's push/pop events (nested, pops matched by handle) into `acc`.
@@ -39,16 +42,40 @@ void Fold(const std::vector<prof::LegacyEvent>& events, std::map<std::string, Op
       const Open open = stack.back();
       stack.pop_back();
       const double inclusive = e.cpuUs() - open.start_us;
+      if (open.name.rfind(nets::kFlopScopePrefix, 0) == 0) {
+        // A convolution's FLOP marker: counted in the scopes around it, not an op itself.
+        const double flops = std::stod(open.name.substr(std::strlen(nets::kFlopScopePrefix)));
+        if (!stack.empty()) {
+          stack.back().child_us += inclusive;
+          stack.back().flops += flops;
+        }
+        continue;
+      }
       OpTime& t = (*acc)[open.name];
       t.name = open.name;
       ++t.calls;
       t.self_us += inclusive - open.child_us;
       const bool nested_in_itself = std::any_of(
           stack.begin(), stack.end(), [&](const Open& o) { return o.name == open.name; });
-      if (!nested_in_itself) t.total_us += inclusive;
-      if (!stack.empty()) stack.back().child_us += inclusive;
+      if (!nested_in_itself) {
+        t.total_us += inclusive;
+        t.flops += open.flops;
+      }
+      if (!stack.empty()) {
+        stack.back().child_us += inclusive;
+        stack.back().flops += open.flops;
+      }
     }
   }
+}
+
+// The " | GFLOP | GFLOP/s" cells of a row; blank where no learned convolution ran inside.
+std::string FlopCells(const OpTime& t, double n) {
+  if (t.flops <= 0) return " |  | ";
+  std::ostringstream os;
+  os << std::fixed << std::setprecision(1) << " | " << t.flops / n / 1e9 << " | "
+     << t.flops / std::max(t.total_us, 1.0) / 1e3;
+  return os.str();
 }
 
 std::string Ms(double us, int precision = 1) {
@@ -92,6 +119,7 @@ void OpProfile::Merge(const OpProfile& other) {
     a.calls += t.calls;
     a.self_us += t.self_us;
     a.total_us += t.total_us;
+    a.flops += t.flops;
   }
   ops.clear();
   for (auto& [name, t] : acc) ops.push_back(t);
@@ -109,22 +137,23 @@ std::string OpProfile::ToMarkdown(int max_rows) const {
      << " ms per step, operator self time " << Ms(self_sum / n) << " ms (the rest is outside "
      << "LibTorch's operators).\n\n"
      << "Named scopes (total time, operators inside included):\n\n"
-     << "| scope | calls | total ms | % of wall |\n|---|---|---|---|\n";
+     << "| scope | calls | total ms | % of wall | GFLOP | GFLOP/s |\n|---|---|---|---|---|---|\n";
   for (const auto& t : ops) {
     if (t.name.rfind("hddnet::", 0) != 0) continue;
     os << "| " << t.name << " | " << Ms(t.calls * 1000.0 / n, 1) << " | " << Ms(t.total_us / n)
        << " | " << std::fixed << std::setprecision(1) << 100.0 * t.total_us / std::max(wall_us, 1.0)
-       << " |\n";
+       << FlopCells(t, n) << " |\n";
   }
   os << "\nOperators by self time (a scope's self time is what ran in it outside any operator, "
      << "e.g. a custom kernel):\n\n"
-     << "| operator or scope | calls | self ms | self % | total ms |\n|---|---|---|---|---|\n";
+     << "| operator or scope | calls | self ms | self % | total ms | GFLOP | GFLOP/s |\n"
+     << "|---|---|---|---|---|---|---|\n";
   int rows = 0;
   for (const auto& t : ops) {
     if (rows++ >= max_rows) break;
     os << "| " << t.name << " | " << Ms(t.calls * 1000.0 / n, 1) << " | " << Ms(t.self_us / n)
        << " | " << std::fixed << std::setprecision(1) << 100.0 * t.self_us / std::max(wall_us, 1.0)
-       << " | " << Ms(t.total_us / n) << " |\n";
+       << " | " << Ms(t.total_us / n) << FlopCells(t, n) << " |\n";
   }
   return os.str();
 }

@@ -16,6 +16,9 @@ struct OpTime {
   int64_t calls = 0;
   double self_us = 0;   // time in this op minus the time of the ops it called
   double total_us = 0;  // inclusive (outermost call only when it recurses)
+  // Floating-point operations of the learned convolutions inside (inclusive), from the
+  // scopes they record while profiled (nets/layers.h, kFlopScopePrefix).
+  double flops = 0;
 };
 
 struct OpProfile {
@@ -23,7 +26,9 @@ struct OpProfile {
   double wall_us = 0;       // wall time of the profiled region
   int64_t repetitions = 0;  // profiled regions merged here (the table is per region)
   void Merge(const OpProfile& other);  // adds another region's times
-  // Markdown: the top `max_rows` operators by self time, per repetition, with shares.
+  // Markdown: the top `max_rows` operators by self time, per repetition, with shares;
+  // scopes and operators holding learned convolutions show their GFLOP and the GFLOP/s
+  // of their total time.
   std::string ToMarkdown(int max_rows = 40) const;
 };
 

@@ -1,6 +1,7 @@
 hddnet_add_test(training_pair_generator_test pair_generator_test.cc LIBS hddnet_training)
 hddnet_add_test(training_config_test config_test.cc LIBS hddnet_training)
 hddnet_add_test(training_losses_test losses_test.cc LIBS hddnet_training)
+hddnet_add_test(training_op_profile_test op_profile_test.cc LIBS hddnet_training)
 hddnet_add_test(training_trainer_test trainer_test.cc LIBS hddnet_training)
 # The end-to-end test also runs the extractor on the trained model when it is built.
 if(TARGET hddnet_features)
