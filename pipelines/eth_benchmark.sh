@@ -10,6 +10,7 @@
 #       [--model_path models/hddnet_default.hddnet] [--num_threads N]
 #       [--allow_untrained_model 0|1]   (smoke runs only: the row is labelled UNTRAINED)
 #       [--preset default|release|fast]  (HDD-Net extraction preset, README)
+#       [--matching_options "--HDDNetMatching.max_ratio 1 ..."]  (HDD-Net matcher options)
 #
 # A scene is a folder with images/ (or images directly) and optionally gt_dense_cameras/
 # (Strecha *.camera files) or sparse_gt/ (a COLMAP text model). Writes OUT/results.md,
@@ -20,7 +21,7 @@
 set -euo pipefail
 
 OUT=""; SCENES=""; METHODS="sift hddnet"; BUILD="build"; MAXF=2048; MAXSIZE=1600
-MODEL=""; THREADS=$(nproc); UNTRAINED=0; PRESET=default
+MODEL=""; THREADS=$(nproc); UNTRAINED=0; PRESET=default; MATCHOPTS=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --output_path) OUT="$2"; shift 2 ;;
@@ -33,7 +34,8 @@ while [[ $# -gt 0 ]]; do
     --num_threads) THREADS="$2"; shift 2 ;;
     --allow_untrained_model) UNTRAINED="$2"; shift 2 ;;
     --preset) PRESET="$2"; shift 2 ;;
-    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
+    --matching_options) MATCHOPTS="$2"; shift 2 ;;
+    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
 done
@@ -88,12 +90,16 @@ for scene in $SCENES; do
           --HDDNetExtraction.preset "$PRESET" \
           || status="failed: extraction"
         t1=$(now); t_ext=$(elapsed "$t0" "$t1")
+        # Word-split on purpose: "--option value ..." pairs.
+        # shellcheck disable=SC2086
         [[ "$status" == ok ]] && { stage "$log" "$HDD" exhaustive_matcher --database_path "$db" \
-          --HDDNetMatching.num_threads "$THREADS" --skip_geometric_verification 1 || status="failed: matching"; }
+          --HDDNetMatching.num_threads "$THREADS" --skip_geometric_verification 1 $MATCHOPTS \
+          || status="failed: matching"; }
         t2=$(now); t_match=$(elapsed "$t1" "$t2")
         # The rerun skips the matched pairs and runs COLMAP's verifier on them.
+        # shellcheck disable=SC2086
         [[ "$status" == ok ]] && { stage "$log" "$HDD" exhaustive_matcher --database_path "$db" \
-          --HDDNetMatching.num_threads "$THREADS" || status="failed: verification"; }
+          --HDDNetMatching.num_threads "$THREADS" $MATCHOPTS || status="failed: verification"; }
         t3=$(now); t_ver=$(elapsed "$t2" "$t3"); t2="$t3"
       else
         echo "ERROR: unknown method $method" >&2; exit 2
@@ -161,7 +167,7 @@ done
 {
   echo "# ETH SfM benchmark protocol: results"
   echo
-  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED\`"
+  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED --preset $PRESET${MATCHOPTS:+ --matching_options \"$MATCHOPTS\"}\`"
   echo
   echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL, preset $PRESET"
   echo
