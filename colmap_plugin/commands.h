@@ -26,4 +26,5 @@ int RunExportMatches(int argc, char** argv);
 int RunImportFeatures(int argc, char** argv);
 int RunImportMatches(int argc, char** argv);
 int RunDatabaseMerger(int argc, char** argv);
+int RunFeatureCutter(int argc, char** argv);
 }  // namespace hddnet

@@ -1,11 +1,14 @@
 // database_merger: COLMAP's command of that name (--database_path1, --database_path2,
 // --merged_database_path), for any number of inputs (--database_list_path) and keeping
-// hddnet's float descriptors and hddnet_features rows.
+// hddnet's float descriptors and hddnet_features rows. feature_cutter: COLMAP SIFT's
+// features cut to the top N by scale (equal keypoint counts, the paper's protocol).
 #include <iostream>
 
 #include "colmap_plugin/commands.h"
 #include "colmap_plugin/option_manager.h"
+#include "database/database.h"
 #include "database/merge.h"
+#include "util/error.h"
 #include "util/misc.h"
 
 namespace hddnet {
@@ -36,6 +39,26 @@ int RunDatabaseMerger(int argc, char** argv) {
               << s.num_features << " with features, " << s.num_matches_rows << " matches rows, "
               << s.num_two_view_rows << " two-view geometries (" << s.num_shared_pairs
               << " rows found in several inputs) into " << o.output_path << "\n";
+    return 0;
+  });
+}
+
+int RunFeatureCutter(int argc, char** argv) {
+  std::string path;
+  int max_num_features = 0;
+  OptionManager opts("feature_cutter");
+  opts.AddRequired("database_path", &path,
+                   "database whose features (e.g. colmap feature_extractor's SIFT) are cut, "
+                   "before matching");
+  opts.AddRequired("max_num_features", &max_num_features,
+                   "keypoints kept per image: those of largest scale");
+  int code = 0;
+  if (!opts.Parse(argc, argv, &code)) return code;
+  return ReportErrors([&] {
+    HDDNET_CHECK(max_num_features >= 1, "--max_num_features must be >= 1, got ", max_num_features);
+    const size_t cut = CutFeaturesToLargestScale(path, static_cast<size_t>(max_num_features));
+    std::cout << "Cut " << cut << " images to their " << max_num_features
+              << " keypoints of largest scale in " << path << "\n";
     return 0;
   });
 }

@@ -95,6 +95,8 @@ const std::vector<Command>& Commands() {
 #ifdef HDDNET_HAVE_DATABASE_COMMANDS
       {"database_merger", COMMAND(hddnet::RunDatabaseMerger),
        "join databases of --shard runs (or any parts) into a new one, by image name"},
+      {"feature_cutter", COMMAND(hddnet::RunFeatureCutter),
+       "keep each image's N keypoints of largest scale (COLMAP SIFT at equal counts), before matching"},
 #endif
   };
   return commands;

@@ -16,6 +16,7 @@
 # (Strecha *.camera files) or sparse_gt/ (a COLMAP text model). Writes OUT/results.md,
 # OUT/results.json and per scene and method OUT/<scene>/<method>/ (database, models, logs).
 # Methods: sift = COLMAP 3.8 CPU SIFT with its defaults except max_num_features (and GPU off);
+# sift_cut = the same, cut to its top max_num_features by scale (hddnet_colmap feature_cutter);
 # hddnet = hddnet_colmap feature_extractor + exhaustive_matcher (COLMAP's verifier).
 # Both use the same camera handling (COLMAP's ImageReader defaults), mapper and analysis.
 set -euo pipefail
@@ -35,7 +36,7 @@ while [[ $# -gt 0 ]]; do
     --allow_untrained_model) UNTRAINED="$2"; shift 2 ;;
     --preset) PRESET="$2"; shift 2 ;;
     --matching_options) MATCHOPTS="$2"; shift 2 ;;
-    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
 done
@@ -73,10 +74,13 @@ for scene in $SCENES; do
       echo "   $status"
     else
       t0=$(now)
-      if [[ "$method" == "sift" ]]; then
+      if [[ "$method" == "sift" || "$method" == "sift_cut" ]]; then
         stage "$log" "$COLMAP" feature_extractor --database_path "$db" --image_path "$imgs" \
           --image_list_path "$w/image_list.txt" --SiftExtraction.use_gpu 0 \
           --SiftExtraction.num_threads "$THREADS" --SiftExtraction.max_num_features "$MAXF" || status="failed: extraction"
+        # Equal keypoint counts (the paper's protocol): COLMAP returns up to ~1.6x N.
+        [[ "$method" == sift_cut && "$status" == ok ]] && { stage "$log" "$HDD" feature_cutter \
+          --database_path "$db" --max_num_features "$MAXF" || status="failed: feature_cutter"; }
         t1=$(now); t_ext=$(elapsed "$t0" "$t1")
         # COLMAP's exhaustive matcher matches and verifies in one pass: timed as matching.
         [[ "$status" == ok ]] && { stage "$log" "$COLMAP" exhaustive_matcher --database_path "$db" \

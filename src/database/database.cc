@@ -1,5 +1,7 @@
 #include "database/database.h"
 
+#include "database/write_lock.h"
+
 #include <Eigen/Geometry>
 
 #include <sqlite3.h>
@@ -8,6 +10,8 @@
 #include <sys/statvfs.h>
 
 #include <algorithm>
+#include <numeric>
+#include <sstream>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -1010,6 +1014,51 @@ FeatureKeypoints Database::ReadKeypoints(image_t image_id) const {
   return keypoints;
 }
 
+bool Database::KeepLargestScaleFeatures(image_t image_id, size_t max_num_features) {
+  HDDNET_CHECK(!HasFeatureRecordsTable() || !ReadFeatureRecord(image_id).has_value(), "Database ",
+               path_, ": image ", image_id,
+               " has HDD-Net features; extract them with --HDDNetExtraction.max_num_features "
+               "instead of cutting them");
+  const FeatureKeypoints keypoints = ReadKeypoints(image_id);  // checks the blob
+  if (keypoints.size() <= max_num_features) return false;
+  Statement kq(db_, path_, "SELECT cols, data FROM keypoints WHERE image_id = ?1");
+  kq.BindInt64(1, image_id);
+  HDDNET_CHECK(kq.Step(), "Database ", path_, ": image ", image_id, " has no keypoints");
+  const int64_t kcols = kq.Int64(0);
+  const auto kblob = kq.Blob(1);
+  Statement dq(db_, path_, "SELECT rows, data FROM descriptors WHERE image_id = ?1");
+  dq.BindInt64(1, image_id);
+  HDDNET_CHECK(dq.Step(), "Database ", path_, ": image ", image_id,
+               " has keypoints but no descriptors");
+  const auto dblob = dq.Blob(1);
+  HDDNET_CHECK(dq.Int64(0) == static_cast<int64_t>(keypoints.size()) &&
+                   dblob.second % keypoints.size() == 0,
+               "Database ", path_, ": image ", image_id, " has ", keypoints.size(),
+               " keypoints but ", dq.Int64(0), " descriptor rows (", dblob.second, " bytes)");
+  std::vector<size_t> order(keypoints.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](size_t a, size_t b) { return keypoints[a].scale > keypoints[b].scale; });
+  order.resize(max_num_features);
+  std::sort(order.begin(), order.end());
+  const size_t krow = static_cast<size_t>(kcols) * sizeof(float);
+  const size_t drow = dblob.second / keypoints.size();
+  std::vector<uint8_t> k(order.size() * krow), d(order.size() * drow);
+  for (size_t i = 0; i < order.size(); ++i) {
+    std::memcpy(&k[i * krow], static_cast<const uint8_t*>(kblob.first) + order[i] * krow, krow);
+    std::memcpy(&d[i * drow], static_cast<const uint8_t*>(dblob.first) + order[i] * drow, drow);
+  }
+  for (const auto& [table, blob] : {std::pair<const char*, const std::vector<uint8_t>*>{"keypoints", &k},
+                                    {"descriptors", &d}}) {
+    Statement u(db_, path_, Msg("UPDATE ", table, " SET rows = ?1, data = ?2 WHERE image_id = ?3"));
+    u.BindInt64(1, static_cast<int64_t>(order.size()));
+    u.BindBlob(2, blob->data(), blob->size());
+    u.BindInt64(3, image_id);
+    u.Step();
+  }
+  return true;
+}
+
 bool Database::ExistsKeypoints(image_t image_id) const {
   return ExistsRow("keypoints", "image_id", image_id);
 }
@@ -1327,5 +1376,22 @@ bool Database::ExistsTwoViewGeometry(image_t image_id1, image_t image_id2) const
 
 void Database::ClearMatches() { Exec("DELETE FROM matches"); }
 void Database::ClearTwoViewGeometries() { Exec("DELETE FROM two_view_geometries"); }
+
+size_t CutFeaturesToLargestScale(const std::string& path, size_t max_num_features) {
+  HDDNET_CHECK(max_num_features >= 1, "max_num_features must be >= 1");
+  std::ostringstream quiet;
+  const auto lock = DatabaseWriteLock::Acquire(path, "feature_cutter", /*wait=*/false, quiet);
+  const auto db = Database::Open(path);
+  HDDNET_CHECK(db->NumMatchesRows() == 0 && db->NumTwoViewGeometryRows() == 0, "Database ", path,
+               " has matches: cutting features would change their indices (cut before matching)");
+  Database::Transaction transaction(db.get());
+  size_t cut = 0;
+  for (const ImageRecord& image : db->ReadAllImages())
+    if (db->ExistsKeypoints(image.image_id) &&
+        db->KeepLargestScaleFeatures(image.image_id, max_num_features))
+      ++cut;
+  transaction.Commit();
+  return cut;
+}
 
 }  // namespace hddnet

@@ -210,6 +210,14 @@ class Database {
   // Descriptors: written as float32 N x D. ReadDescriptorsFloat throws unless the blob
   // is float32 N x D and matches the image's hddnet_features row (type kDescriptorTypeFloat32,
   // dimension and count), or if the image has no descriptors row.
+  // Keeps the `max_num_features` keypoints of largest scale of an image that has more
+  // (COLMAP's own ranking of its SIFT features; ties and the kept rows keep their order),
+  // with their descriptor rows, whatever the descriptors' type: the paper's protocol of
+  // equal keypoint counts against COLMAP's max_num_features, which returns up to ~1.6x as
+  // many through extra orientations. Returns whether the image was cut. Refuses images
+  // with HDD-Net feature records (extract those with the budget instead); the caller
+  // refuses databases with matches, whose indices would change.
+  bool KeepLargestScaleFeatures(image_t image_id, size_t max_num_features);
   void WriteDescriptors(image_t image_id, const FeatureDescriptors& descriptors);
   FeatureDescriptors ReadDescriptorsFloat(image_t image_id) const;
   bool ExistsDescriptors(image_t image_id) const;
@@ -274,5 +282,10 @@ class Database {
   int transaction_depth_ = 0;
   ColmapSchema schema_;
 };
+
+// Database::KeepLargestScaleFeatures on every image of the database at `path`, in one
+// transaction under the write lock (DatabaseWriteLock, not waiting). Refuses a database
+// with matches or two-view geometries. Returns the number of images cut.
+size_t CutFeaturesToLargestScale(const std::string& path, size_t max_num_features);
 
 }  // namespace hddnet

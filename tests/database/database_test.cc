@@ -625,6 +625,66 @@ TEST(Database, DeleteFeaturesRemovesEverythingOfTheImage) {
   EXPECT_EQ(db->NumMatchesRows(), 0u);
 }
 
+// COLMAP SIFT at equal keypoint counts: the largest scales are kept with their own
+// descriptor rows, in their order; HDD-Net features and matched databases are refused.
+TEST(Database, CutKeepsTheLargestScaleFeatures) {
+  const std::string path = TestDir() + "/cut.db";
+  image_t a = 0, b = 0;
+  {
+    auto db = Database::Open(path);
+    ImageRecord image;
+    image.camera_id = db->WriteCamera(MakeCamera());
+    image.name = "a.jpg";
+    a = db->WriteImage(image);
+    image.name = "b.jpg";
+    b = db->WriteImage(image);
+    FeatureKeypoints k(5);
+    FeatureDescriptors d(5, 3);
+    const float scales[5] = {1, 5, 3, 5, 2};
+    for (int i = 0; i < 5; ++i) {
+      k[i].x = static_cast<float>(i);
+      k[i].scale = scales[i];
+      d.row(i).setConstant(static_cast<float>(i));
+    }
+    db->WriteKeypoints(a, k);
+    db->WriteDescriptors(a, d);
+    k.resize(2);
+    db->WriteKeypoints(b, k);
+    db->WriteDescriptors(b, d.topRows(2));
+  }
+  EXPECT_EQ(CutFeaturesToLargestScale(path, 3), 1u);  // b has 2: untouched
+  {
+    auto db = Database::Open(path);
+    const FeatureKeypoints k = db->ReadKeypoints(a);
+    db->WriteFeatureRecord(MakeRecord(a, 3, 3));  // ReadDescriptorsFloat reads only ours
+    const FeatureDescriptors d = db->ReadDescriptorsFloat(a);
+    ASSERT_EQ(k.size(), 3u);
+    ASSERT_EQ(d.rows(), 3);
+    // Scales 5, 5 and 3: rows 1, 2 and 3, in their order.
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_EQ(k[i].x, static_cast<float>(i + 1));
+      EXPECT_EQ(d(i, 0), static_cast<float>(i + 1));
+    }
+    EXPECT_EQ(db->ReadKeypoints(b).size(), 2u);
+  }
+  {
+    auto db = Database::Open(path);
+    db->WriteMatches(a, b, {{0, 1}});  // checked before any image
+  }
+  EXPECT_NE(testing::ErrorText([&] { CutFeaturesToLargestScale(path, 1); }).find("has matches"),
+            std::string::npos);
+  // HDD-Net features (with their record) are extracted at the budget instead.
+  const std::string ours = TestDir() + "/ours.db";
+  std::mt19937 rng(3);
+  {
+    auto db = Database::Open(ours);
+    AddImage(db.get(), "c.jpg", 6, 4, &rng);
+  }
+  EXPECT_NE(testing::ErrorText([&] { CutFeaturesToLargestScale(ours, 2); }).find("HDD-Net features"),
+            std::string::npos);
+  EXPECT_EQ(Database::OpenReadOnly(ours)->NumKeypoints(1), 6u);  // nothing written
+}
+
 TEST(Database, TransactionRollsBackUnlessCommitted) {
   const std::string path = TestDir() + "/db.db";
   std::mt19937 rng(9);
