@@ -234,6 +234,10 @@ struct Reference {
   // Median time of one image in the reference extraction (its "... in 0.35 s" lines):
   // kill delays scale with it, not with the start-up (slow under sanitizers).
   double image_seconds = 0;
+  // Seconds from the reference verification's "Geometric verification" line to its end:
+  // the kill delays after that line scale with it (a fixed delay let runs finish first
+  // once hddnet_colmap stopped loading LibTorch at start-up).
+  double verify_seconds = 0;
 };
 
 Reference MakeReference(const fs::path& dir) {
@@ -266,8 +270,22 @@ Reference MakeReference(const fs::path& dir) {
   EXPECT_EQ(r.code, 0) << r.out;
   ref.verified_db = dir / "verified.db";
   fs::copy_file(ref.matches_db, ref.verified_db);
-  r = RunCommand("exhaustive_matcher --database_path " + Q(ref.verified_db) + ref.verify, dir / "v.log");
-  EXPECT_EQ(r.code, 0) << r.out;
+  const fs::path vlog = dir / "v.log";
+  const pid_t pid = Spawn("exhaustive_matcher --database_path " + Q(ref.verified_db) + ref.verify, vlog);
+  int status = 0;
+  bool exited = false;
+  while (!fs::exists(vlog) ||
+         ReadFileToString(vlog.string()).find("Geometric verification") == std::string::npos) {
+    if (::waitpid(pid, &status, WNOHANG) == pid) {
+      exited = true;
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  const auto t0 = Clock::now();
+  const int code = exited ? WEXITSTATUS(status) : Wait(pid);
+  ref.verify_seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  EXPECT_EQ(code, 0) << ReadFileToString(vlog.string());
   EXPECT_EQ(Count(ref.verified_db, "two_view_geometries"), 15u);
   return ref;
 }
@@ -297,6 +315,7 @@ struct KillPoints {
   std::string marker;
   int max_count;
   double max_delay;
+  int min_count = 0;  // the first run's count
 };
 
 // Runs `command` on a copy of `start` (none: a new database), kills it -9 at seeded
@@ -314,7 +333,7 @@ void KillAndResume(const std::string& what, const fs::path& dir, const fs::path&
     const fs::path db = dir / ("run" + std::to_string(run) + ".db");
     if (!start.empty()) fs::copy_file(start, db);
     const std::string args = command + " --database_path " + Q(db);
-    const int c = run * points.max_count / (kRuns - 1);
+    const int c = points.min_count + run * (points.max_count - points.min_count) / (kRuns - 1);
     const double t = delay(rng);
     const fs::path log = dir / ("killed" + std::to_string(run) + ".log");
     const bool was_killed = KillAtProgress(Spawn(args, log), log, points.marker, c, t);
@@ -362,8 +381,9 @@ TEST(Faults, KillDuringVerificationResumesToTheUninterruptedResult) {
   const Reference ref = MakeReference(dir);
   // The raw matches are all there: the run goes straight to COLMAP's verifier, which
   // dies with its parent.
+  // After its start line, within 80 % of the reference's verification time.
   KillAndResume("verification", dir, ref.matches_db, "exhaustive_matcher" + ref.verify,
-                {"Geometric verification", 1, 0.5}, ref.verified_db);
+                {"Geometric verification", 1, 0.8 * ref.verify_seconds, 1}, ref.verified_db);
 }
 
 // Two runs on a database that a third writer (this test, through the same lock) holds:
