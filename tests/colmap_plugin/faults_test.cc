@@ -122,6 +122,10 @@ class Sql {
   explicit Sql(const fs::path& path) {
     if (sqlite3_open_v2(path.c_str(), &db_, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK)
       ADD_FAILURE() << "cannot open " << path << ": " << sqlite3_errmsg(db_);
+    // A killed COLMAP child's file locks outlive its /proc command line for a moment (the
+    // kernel drops its memory before its files), so SurvivorsMentioning can pass while
+    // the database is still locked: wait for the lock as any later reader would.
+    sqlite3_busy_timeout(db_, 10000);
   }
   ~Sql() { sqlite3_close(db_); }
   // Each row as its columns' text; blobs as their FNV-1a hash and size.
@@ -381,9 +385,10 @@ TEST(Faults, KillDuringVerificationResumesToTheUninterruptedResult) {
   const Reference ref = MakeReference(dir);
   // The raw matches are all there: the run goes straight to COLMAP's verifier, which
   // dies with its parent.
-  // After its start line, within 80 % of the reference's verification time.
+  // After its start line, within half of the reference verification time (runs vary by
+  // tens of percent under load).
   KillAndResume("verification", dir, ref.matches_db, "exhaustive_matcher" + ref.verify,
-                {"Geometric verification", 1, 0.8 * ref.verify_seconds, 1}, ref.verified_db);
+                {"Geometric verification", 1, 0.5 * ref.verify_seconds, 1}, ref.verified_db);
 }
 
 // Two runs on a database that a third writer (this test, through the same lock) holds:
