@@ -34,6 +34,9 @@ hddnet_require(SQLite3 libsqlite3-dev)
 hddnet_require(Boost libboost-program-options-dev COMPONENTS program_options)
 hddnet_require(Ceres libceres-dev)
 hddnet_require(HDF5 libhdf5-dev COMPONENTS C)
+# LibTorch's at::parallel_for is an inline OpenMP loop in its headers: code that calls it
+# must be compiled with OpenMP, or it runs on one thread (GCC's libgomp, as LibTorch's).
+hddnet_require(OpenMP "gcc (libgomp)")
 find_package(PkgConfig QUIET)
 if(PkgConfig_FOUND)
   pkg_check_modules(EXIF QUIET IMPORTED_TARGET libexif)

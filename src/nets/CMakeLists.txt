@@ -13,7 +13,10 @@ add_library(hddnet_nets STATIC
   descriptor.cc
   handcrafted_cpu.cc
   detector_cpu.cc
+  small_conv_cpu.cc
   hddnet.cc
   model_file.cc)
 target_link_libraries(hddnet_nets PUBLIC hddnet_model_format hddnet_util ${TORCH_LIBRARIES})
+# The custom kernels split their work with at::parallel_for (see the top CMakeLists).
+target_link_libraries(hddnet_nets PRIVATE OpenMP::OpenMP_CXX)
 target_compile_options(hddnet_nets PRIVATE ${HDDNET_WARNINGS})

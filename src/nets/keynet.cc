@@ -5,6 +5,7 @@
 #include "nets/batch_norm_relu.h"
 #include "nets/detector_cpu.h"
 #include "nets/layers.h"
+#include "nets/small_conv_cpu.h"
 
 namespace hddnet::nets {
 
@@ -96,21 +97,59 @@ KeyNetImpl::KeyNetImpl(const DetectorConfig& config) : config_(config) {
                                          .bias(true)));
 }
 
+torch::Tensor KeyNetImpl::Blocks(const torch::Tensor& f) {
+  // Folded blocks at inference: one fused chain (small_conv_cpu.h), the intermediate maps
+  // kept in cache.
+  std::vector<SmallConvLayer> chain;
+  for (const auto& block : *blocks_) {
+    const auto* b = block->as<ConvBlockImpl>();
+    if (!b->IsPlainConv() || b->options().stride != 1) break;
+    chain.push_back({b->weight(), b->bias(), b->options().relu});
+  }
+  if (chain.size() == blocks_->size() && SmallConvChainSupported(f, chain)) {
+    auto y = SmallConvChainCpu(f, chain);
+    for (const auto& l : chain)
+      RecordFlops(2 * f.size(0) * f.size(2) * f.size(3) * l.weight.numel());
+    return y;
+  }
+  auto y = f;
+  for (const auto& block : *blocks_) y = block->as<ConvBlockImpl>()->forward(y);
+  return y;
+}
+
 torch::Tensor KeyNetImpl::forward(const torch::Tensor& image) {
   const int64_t h = image.size(2), w = image.size(3);
   std::vector<torch::Tensor> levels;
+  // Named scopes: the profile's per-stage rows (free when no profiler runs).
   for (int l = 0; l < config_.num_levels; ++l) {
-    // HDD-Net's detector: normalised Gaussian sigma 1.5 on the full-resolution input.
-    auto x = LocalNorm(PyramidLevel(image, l, config_.level_factor, 1.5),
-                       config_.local_norm_size, 0.0);
-    auto f = SobelFeatures(x, sobel_x_, sobel_y_);
-    for (const auto& block : *blocks_) f = block->as<ConvBlockImpl>()->forward(f);
+    torch::Tensor f;
+    {
+      RECORD_USER_SCOPE("hddnet::detector.handcrafted");
+      // HDD-Net's detector: normalised Gaussian sigma 1.5 on the full-resolution input.
+      auto x = LocalNorm(PyramidLevel(image, l, config_.level_factor, 1.5),
+                         config_.local_norm_size, 0.0);
+      f = SobelFeatures(x, sobel_x_, sobel_y_);
+    }
+    {
+      RECORD_USER_SCOPE("hddnet::detector.blocks");
+      f = Blocks(f);
+    }
+    RECORD_USER_SCOPE("hddnet::detector.head");
     levels.push_back(ResizeBilinear(f, h, w));
   }
+  RECORD_USER_SCOPE("hddnet::detector.head");
   auto y = BatchNormReluOwned(torch::cat(levels, 1), *final_bn_, /*relu=*/false);
-  if (!torch::GradMode::is_enabled() && y.device().is_cpu() && y.scalar_type() == torch::kFloat32)
-    return torch::relu(Conv2dSingleOutputCpu(y, last_conv_->weight, last_conv_->bias));
-  return torch::relu(last_conv_->forward(y));
+  torch::Tensor score;
+  if (SmallConvSupported(y, last_conv_->weight)) {
+    score = SmallConvCpu(y, last_conv_->weight, last_conv_->bias, /*relu=*/false);
+  } else if (!torch::GradMode::is_enabled() && y.device().is_cpu() &&
+             y.scalar_type() == torch::kFloat32) {
+    score = Conv2dSingleOutputCpu(y, last_conv_->weight, last_conv_->bias);
+  } else {
+    score = last_conv_->forward(y);
+  }
+  RecordConvFlops(score, last_conv_->weight);
+  return torch::relu(score);
 }
 
 }  // namespace hddnet::nets

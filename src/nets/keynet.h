@@ -16,6 +16,8 @@ class KeyNetImpl : public torch::nn::Module {
   const DetectorConfig& config() const { return config_; }
 
  private:
+  torch::Tensor Blocks(const torch::Tensor& f);  // the conv blocks on one level's features
+
   DetectorConfig config_;
   torch::Tensor sobel_x_, sobel_y_;  // buffers, 1 x 1 x 3 x 3
   torch::nn::ModuleList blocks_{nullptr};  // conv -> BN -> ReLU, shared over levels

@@ -21,13 +21,19 @@ ConvBlockImpl::ConvBlockImpl(const Options& o) : options_(o) {
   }
 }
 
+void RecordFlops(int64_t flops) {
+  // An empty scope; its name is only built while a profiler is active.
+  RECORD_USER_SCOPE(kFlopScopePrefix + std::to_string(flops));
+}
+
+void RecordConvFlops(const torch::Tensor& y, const torch::Tensor& weight) {
+  RecordFlops(2 * y.numel() * weight.size(1) * weight.size(2) * weight.size(3));
+}
+
 torch::Tensor ConvBlockImpl::forward(const torch::Tensor& x) {
   const int pad = options_.kernel / 2;
   torch::Tensor y = torch::conv2d(x, weight_, bias_, options_.stride, pad);
-  {  // An empty scope; its name is only built while a profiler is active.
-    RECORD_USER_SCOPE(kFlopScopePrefix + std::to_string(2 * y.numel() * weight_.size(1) *
-                                                        weight_.size(2) * weight_.size(3)));
-  }
+  RecordConvFlops(y, weight_);
   if (bn_ && !folded_) return BatchNormRelu(y, *bn_, options_.relu);
   if (!options_.relu) return y;
   // In place without autograd: no second full-size activation per layer at inference.

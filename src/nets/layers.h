@@ -12,6 +12,11 @@ namespace hddnet::nets {
 // is built or recorded otherwise.
 inline constexpr const char* kFlopScopePrefix = "hddnet::flops=";
 
+// Records that scope for a convolution of weight (O x C x kh x kw) that gave output y
+// (RecordFlops: for a count of operations).
+void RecordConvFlops(const torch::Tensor& y, const torch::Tensor& weight);
+void RecordFlops(int64_t flops);
+
 // conv -> [batch-norm] -> [ReLU], foldable: after Fold() the batch-norm's affine map is
 // merged into the conv's weight and bias (inference only).
 class ConvBlockImpl : public torch::nn::Module {
@@ -28,6 +33,12 @@ class ConvBlockImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x);
   // Returns true when a batch-norm was folded.
   bool Fold();
+
+  // After Fold() (or without a batch-norm) the block is conv(weight, bias) [-> ReLU].
+  bool IsPlainConv() const { return !bn_ || folded_; }
+  const Options& options() const { return options_; }
+  const torch::Tensor& weight() const { return weight_; }
+  const torch::Tensor& bias() const { return bias_; }
 
  private:
   Options options_;

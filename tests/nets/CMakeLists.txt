@@ -4,5 +4,6 @@ hddnet_add_test(nets_test
   keynet_test.cc
   descriptor_test.cc
   hddnet_test.cc
+  small_conv_cpu_test.cc
   model_file_test.cc
   LIBS hddnet_nets)

@@ -1,0 +1,322 @@
+#include "nets/small_conv_cpu.h"
+
+#include <ATen/Parallel.h>
+#include <immintrin.h>
+
+#include <algorithm>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "util/error.h"
+
+namespace hddnet::nets {
+
+namespace {
+
+constexpr int kVecs = 3;            // 16-float vectors per output row and channel
+constexpr int kChunk = 16 * kVecs;  // pixels of a row per pass
+
+// Valid lanes of a 16-float load that starts at column p of a row of width w.
+__attribute__((target("avx512f"))) inline __mmask16 LaneMask(int64_t p, int64_t w) {
+  const int64_t lo = std::clamp<int64_t>(-p, 0, 16), hi = std::clamp<int64_t>(w - p, 0, 16);
+  if (hi <= lo) return 0;
+  return static_cast<__mmask16>(((1u << hi) - 1u) & ~((1u << lo) - 1u));
+}
+
+// Rows of a few planes of width w: row y of plane ci starts at data + ci * plane +
+// slot * w, where slot is y for whole planes (ring 0) or y % ring when the rows live in a
+// ring of `ring` rows (a chain's line buffer).
+struct Planes {
+  float* data;
+  int64_t plane, ring;
+  float* Row(int64_t ci, int64_t y, int64_t w) const {
+    return data + ci * plane + (ring ? y % ring : y) * w;
+  }
+};
+
+// One image's layer, for one pass's kO output channels. h is the image's height (rows
+// outside [0, h) are the zero padding), whatever rows the planes hold.
+struct Layer {
+  Planes x;             // c input planes
+  int64_t c, h, w;
+  const float* packed;  // this pass's weights, [c][ky][kx][kO]
+  const float* bias;    // kO
+  Planes out;           // kO output planes
+  bool relu;
+};
+
+// kChunk pixels from column x0 of kR output rows from y0, for kO output channels and a
+// kK x kK kernel: kO x kR x kVecs accumulators (at most 24 of the 32 registers). The
+// loops unroll completely, so each loaded input vector feeds the kO channels of every
+// output row its input row reaches without a branch. kEdge: the pass reads past the
+// image's edges (zero padding: rows skipped, columns by masked loads, which do not fault
+// on the lanes they skip) or writes past its last column or row.
+template <int kO, int kR, int kK, bool kEdge>
+__attribute__((target("avx512f"))) inline void Pass(const Layer& l, int64_t y0, int64_t x0) {
+  static_assert(kO * kR * kVecs <= 24, "accumulators must stay in registers");
+  constexpr int kPad = kK / 2;
+  __m512 acc[kO][kR][kVecs];
+#pragma GCC unroll 8
+  for (int o = 0; o < kO; ++o) {
+    const __m512 b = _mm512_set1_ps(l.bias[o]);
+#pragma GCC unroll 8
+    for (int r = 0; r < kR; ++r)
+#pragma GCC unroll 3
+      for (int j = 0; j < kVecs; ++j) acc[o][r][j] = b;
+  }
+  __mmask16 masks[kVecs][kK];
+  if constexpr (kEdge) {
+    for (int j = 0; j < kVecs; ++j)
+      for (int kx = 0; kx < kK; ++kx) masks[j][kx] = LaneMask(x0 + 16 * j + kx - kPad, l.w);
+  }
+  for (int64_t ci = 0; ci < l.c; ++ci) {
+    const float* wc = l.packed + ci * kK * kK * kO;
+    if constexpr (kO == 1) {
+      // One output channel: a kernel row's kK weights stay in registers and each input
+      // vector is an FMA's memory operand (loads and FMAs then both run at two a cycle);
+      // sharing loads across rows as below made GCC spill the accumulators.
+#pragma GCC unroll 7
+      for (int ky = 0; ky < kK; ++ky) {
+        __m512 wv[kK];
+#pragma GCC unroll 7
+        for (int kx = 0; kx < kK; ++kx) wv[kx] = _mm512_set1_ps(wc[ky * kK + kx]);
+#pragma GCC unroll 8
+        for (int r = 0; r < kR; ++r) {
+          const int64_t yy = y0 + r + ky - kPad;
+          if (kEdge && (yy < 0 || yy >= l.h)) continue;
+          const float* row = l.x.Row(ci, yy, l.w) + x0 - kPad;
+#pragma GCC unroll 7
+          for (int kx = 0; kx < kK; ++kx)
+#pragma GCC unroll 3
+            for (int j = 0; j < kVecs; ++j) {
+              const __m512 v = kEdge ? _mm512_maskz_loadu_ps(masks[j][kx], row + kx + 16 * j)
+                                     : _mm512_loadu_ps(row + kx + 16 * j);
+              acc[0][r][j] = _mm512_fmadd_ps(wv[kx], v, acc[0][r][j]);
+            }
+        }
+      }
+      continue;
+    }
+#pragma GCC unroll 12
+    for (int i = 0; i < kR + kK - 1; ++i) {  // input rows y0 - pad .. y0 + kR - 1 + pad
+      const int64_t yy = y0 + i - kPad;
+      if (kEdge && (yy < 0 || yy >= l.h)) continue;  // zero padding above and below
+      // Column x0 - pad of the input row; the masked loads never touch lanes before 0.
+      const float* row = l.x.Row(ci, yy, l.w) + x0 - kPad;
+#pragma GCC unroll 7
+      for (int kx = 0; kx < kK; ++kx) {
+        __m512 v[kVecs];
+#pragma GCC unroll 3
+        for (int j = 0; j < kVecs; ++j) {
+          if constexpr (kEdge) {
+            v[j] = _mm512_maskz_loadu_ps(masks[j][kx], row + kx + 16 * j);
+          } else {
+            v[j] = _mm512_loadu_ps(row + kx + 16 * j);
+          }
+        }
+#pragma GCC unroll 8
+        for (int r = 0; r < kR; ++r) {
+          const int ky = i - r;  // this input row's tap for output row y0 + r
+          if (ky < 0 || ky >= kK) continue;  // decided at compile time
+          const float* wk = wc + (ky * kK + kx) * kO;
+#pragma GCC unroll 8
+          for (int o = 0; o < kO; ++o) {
+            const __m512 wv = _mm512_set1_ps(wk[o]);
+#pragma GCC unroll 3
+            for (int j = 0; j < kVecs; ++j)
+              acc[o][r][j] = _mm512_fmadd_ps(wv, v[j], acc[o][r][j]);
+          }
+        }
+      }
+    }
+  }
+  // Every loop over the accumulators unrolls: one indexed at run time would keep them
+  // all in memory.
+  const __m512 zero = _mm512_setzero_ps();
+#pragma GCC unroll 8
+  for (int r = 0; r < kR; ++r) {
+    if (kEdge && y0 + r >= l.h) continue;
+#pragma GCC unroll 8
+    for (int o = 0; o < kO; ++o) {
+      float* dst = l.out.Row(o, y0 + r, l.w) + x0;
+#pragma GCC unroll 3
+      for (int j = 0; j < kVecs; ++j) {
+        // ReLU as a zero-masked move (GCC 12 warns about _mm512_max_ps's undefined operand).
+        const __m512 a = acc[o][r][j];
+        const __m512 v = l.relu ? _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(a, zero, _CMP_GT_OQ), a) : a;
+        if constexpr (kEdge) {
+          _mm512_mask_storeu_ps(dst + 16 * j, LaneMask(x0 + 16 * j, l.w), v);
+        } else {
+          _mm512_storeu_ps(dst + 16 * j, v);
+        }
+      }
+    }
+  }
+}
+
+// Output rows y0 .. y0 + kR - 1 (those below H are skipped).
+template <int kO, int kR, int kK>
+__attribute__((target("avx512f"))) void Rows(const Layer& l, int64_t y0) {
+  constexpr int kPad = kK / 2;
+  const bool rows_inside = y0 - kPad >= 0 && y0 + kR + kPad <= l.h;
+  for (int64_t x0 = 0; x0 < l.w; x0 += kChunk) {
+    if (rows_inside && x0 - kPad >= 0 && x0 + kChunk + kPad <= l.w) {
+      Pass<kO, kR, kK, false>(l, y0, x0);
+    } else {
+      Pass<kO, kR, kK, true>(l, y0, x0);
+    }
+  }
+}
+
+template <int kO, int kR>
+void RowsOfKernel(const Layer& l, int k, int64_t y0) {
+  switch (k) {
+    case 1: return Rows<kO, kR, 1>(l, y0);
+    case 3: return Rows<kO, kR, 3>(l, y0);
+    case 5: return Rows<kO, kR, 5>(l, y0);
+    default: return Rows<kO, kR, 7>(l, y0);
+  }
+}
+static_assert(kSmallConvMaxKernel == 7, "RowsOfKernel instantiates the odd sizes up to 7");
+
+// Eight output channels a pass, one row; a single output channel, six rows (18
+// independent accumulators hide the FMA latency that three alone could not).
+template <int kO>
+constexpr int kRowsPerPass = kO == 1 ? 6 : 1;
+
+// A layer's weights as [group][c][ky][kx][kO] (one contiguous run of broadcasts per
+// tap) and its biases (zero when it has none).
+struct Packed {
+  std::vector<float> weights, biases;
+  int64_t outs, c, k, taps;
+};
+
+Packed Pack(const torch::Tensor& weight, const torch::Tensor& bias, int ko) {
+  Packed p;
+  p.outs = weight.size(0);
+  p.c = weight.size(1);
+  p.k = weight.size(2);
+  p.taps = p.c * p.k * p.k;
+  const auto wt = weight.contiguous();
+  const float* wp = wt.data_ptr<float>();
+  p.weights.resize(static_cast<size_t>(p.outs * p.taps));
+  for (int64_t o = 0; o < p.outs; ++o)
+    for (int64_t i = 0; i < p.taps; ++i)
+      p.weights[((o / ko) * p.taps + i) * ko + o % ko] = wp[o * p.taps + i];
+  p.biases.assign(static_cast<size_t>(p.outs), 0.f);
+  if (bias.defined()) {
+    const auto bc = bias.to(torch::kFloat32).contiguous();
+    std::copy(bc.data_ptr<float>(), bc.data_ptr<float>() + p.outs, p.biases.begin());
+  }
+  return p;
+}
+
+template <int kO>
+torch::Tensor Run(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
+                  bool relu) {
+  const int64_t b = x.size(0), c = x.size(1), h = x.size(2), w = x.size(3);
+  const Packed p = Pack(weight, bias, kO);
+  const int64_t groups = p.outs / kO;
+  constexpr int kR = kRowsPerPass<kO>;
+  auto out = torch::empty({b, p.outs, h, w}, x.options());
+  const int64_t blocks = (h + kR - 1) / kR;
+  // Row blocks of every image and output-channel group, a few blocks per task.
+  at::parallel_for(0, b * groups * blocks, std::max<int64_t>(1, 4 / kR), [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
+      const int64_t yb = i % blocks, g = (i / blocks) % groups, bi = i / (blocks * groups);
+      const Layer l{{x.data_ptr<float>() + bi * c * h * w, h * w, 0}, c, h, w,
+                    p.weights.data() + g * p.taps * kO, p.biases.data() + g * kO,
+                    {out.data_ptr<float>() + (bi * p.outs + g * kO) * h * w, h * w, 0}, relu};
+      RowsOfKernel<kO, kR>(l, static_cast<int>(p.k), yb * kR);
+    }
+  });
+  return out;
+}
+
+}  // namespace
+
+bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight) {
+  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  return avx512 && x.device().is_cpu() && x.scalar_type() == torch::kFloat32 && x.dim() == 4 &&
+         !(torch::GradMode::is_enabled() && (x.requires_grad() || weight.requires_grad())) &&
+         weight.scalar_type() == torch::kFloat32 && weight.dim() == 4 &&
+         weight.size(1) == x.size(1) &&
+         (weight.size(0) == 1 || weight.size(0) % kSmallConvOutBlock == 0) &&
+         weight.size(2) == weight.size(3) && weight.size(2) % 2 == 1 &&
+         weight.size(2) <= kSmallConvMaxKernel;
+}
+
+torch::Tensor SmallConvCpu(const torch::Tensor& x_in, const torch::Tensor& weight,
+                           const torch::Tensor& bias, bool relu) {
+  HDDNET_CHECK(SmallConvSupported(x_in, weight), "SmallConvCpu: unsupported layer");
+  const auto x = x_in.contiguous();
+  if (weight.size(0) == 1) return Run<1>(x, weight, bias, relu);
+  return Run<kSmallConvOutBlock>(x, weight, bias, relu);
+}
+
+bool SmallConvChainSupported(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers) {
+  if (layers.empty() || x.dim() != 4) return false;
+  // Shapes only: an empty tensor of each layer's input stands in for it.
+  auto in = x;
+  for (const auto& l : layers) {
+    if (!SmallConvSupported(in, l.weight) || l.weight.size(0) % kSmallConvOutBlock != 0)
+      return false;
+    in = torch::empty({0, l.weight.size(0), 0, 0}, x.options());
+  }
+  return true;
+}
+
+torch::Tensor SmallConvChainCpu(const torch::Tensor& x_in, const std::vector<SmallConvLayer>& layers) {
+  HDDNET_CHECK(SmallConvChainSupported(x_in, layers), "SmallConvChainCpu: unsupported layers");
+  constexpr int kO = kSmallConvOutBlock;
+  const auto x = x_in.contiguous();
+  const int64_t b = x.size(0), h = x.size(2), w = x.size(3);
+  const size_t n = layers.size();
+  std::vector<Packed> packed;
+  for (const auto& l : layers) packed.push_back(Pack(l.weight, l.bias, kO));
+  // Layer i's output feeds layer i + 1 through a ring of k(i + 1) rows; halo[i]: the rows
+  // above and below a band that layer i must also compute for the layers after it.
+  std::vector<int64_t> ring(n, 0), halo(n, 0);
+  for (size_t i = 0; i + 1 < n; ++i) ring[i] = packed[i + 1].k;
+  for (size_t i = n - 1; i-- > 0;) halo[i] = halo[i + 1] + packed[i + 1].k / 2;
+  const int64_t outs = packed.back().outs;
+  auto out = torch::empty({b, outs, h, w}, x.options());
+  const int64_t threads = std::max<int64_t>(1, at::get_num_threads());
+  // One band of rows per thread (contiguous, so the halo is recomputed once per border).
+  at::parallel_for(0, b * h, (b * h + threads - 1) / threads, [&](int64_t begin, int64_t end) {
+    std::vector<std::unique_ptr<float[]>> buffers(n);
+    for (size_t i = 0; i + 1 < n; ++i) buffers[i].reset(new float[packed[i].outs * ring[i] * w]);
+    for (int64_t bi = begin / h; bi <= (end - 1) / h; ++bi) {
+      const int64_t y0 = std::max(begin, bi * h) - bi * h, y1 = std::min(end, (bi + 1) * h) - bi * h;
+      std::vector<int64_t> next(n), stop(n);
+      std::vector<Planes> src(n), dst(n);
+      for (size_t i = 0; i < n; ++i) {
+        next[i] = std::max<int64_t>(0, y0 - halo[i]);
+        stop[i] = std::min<int64_t>(h, y1 + halo[i]);
+        dst[i] = i + 1 < n ? Planes{buffers[i].get(), ring[i] * w, ring[i]}
+                           : Planes{out.data_ptr<float>() + bi * outs * h * w, h * w, 0};
+        src[i] = i == 0 ? Planes{x.data_ptr<float>() + bi * packed[0].c * h * w, h * w, 0}
+                        : dst[i - 1];
+      }
+      // Computes layer i's rows below `upto`, first the rows of layer i - 1 they read.
+      std::function<void(size_t, int64_t)> produce = [&](size_t i, int64_t upto) {
+        const int pad = static_cast<int>(packed[i].k / 2);
+        for (; next[i] < std::min(upto, stop[i]); ++next[i]) {
+          if (i > 0) produce(i - 1, std::min(h, next[i] + pad + 1));
+          for (int64_t g = 0; g < packed[i].outs / kO; ++g) {
+            Planes o = dst[i];
+            o.data += g * kO * o.plane;
+            const Layer l{src[i], packed[i].c, h, w, packed[i].weights.data() + g * packed[i].taps * kO,
+                          packed[i].biases.data() + g * kO, o, layers[i].relu};
+            RowsOfKernel<kO, 1>(l, static_cast<int>(packed[i].k), next[i]);
+          }
+        }
+      };
+      produce(n - 1, y1);
+    }
+  });
+  return out;
+}
+
+}  // namespace hddnet::nets

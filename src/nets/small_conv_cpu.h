@@ -1,0 +1,45 @@
+#pragma once
+// Direct convolution for layers with few channels (the detector's 8-filter blocks), at
+// inference. oneDNN's and LibTorch's kernels block over channels in 16s and more, so 8
+// output channels ran them at 17 % of this CPU's FMA peak (79 GFLOP/s over the detector
+// on 2 threads); this kernel keeps 8 output channels x 48 pixels of a row in 24 AVX-512
+// registers, so each loaded input vector feeds 8 FMAs. It equals torch::conv2d within
+// float rounding (tests/nets/small_conv_cpu_test.cc).
+#include <torch/torch.h>
+
+#include <vector>
+
+namespace hddnet::nets {
+
+// Output channels one pass of the kernel holds in registers: a layer's count must be a
+// multiple of it, or 1 (the detector's last layer, run six rows a pass).
+inline constexpr int kSmallConvOutBlock = 8;
+// The widest kernel it takes (odd sizes 1 .. 7).
+inline constexpr int kSmallConvMaxKernel = 7;
+
+// True when SmallConvCpu can run this layer here: this CPU has AVX-512, x is a float
+// CPU tensor B x C x H x W that needs no gradient, weight O x C x k x k float with O 1 or a
+// multiple of kSmallConvOutBlock and k odd, at most kSmallConvMaxKernel.
+bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight);
+
+// conv2d(x, weight, bias, stride 1, "same" zero padding k / 2), then ReLU when relu;
+// float B x O x H x W. Requires SmallConvSupported(x, weight).
+torch::Tensor SmallConvCpu(const torch::Tensor& x, const torch::Tensor& weight,
+                           const torch::Tensor& bias, bool relu);
+
+// One layer of a chain: conv2d (stride 1, "same" zero padding), bias, optional ReLU.
+struct SmallConvLayer {
+  torch::Tensor weight, bias;
+  bool relu = true;
+};
+
+// The layers one after another, each as SmallConvCpu, computed a row at a time with each
+// intermediate map held in a line buffer of k rows: only the first input and the last
+// output pass through memory (the detector's blocks were bound by it, 3 maps each
+// written and read back per level). Each thread runs a band of rows, recomputing the
+// few rows of halo the bands share. Every layer must be SmallConvSupported on its input,
+// with a multiple of kSmallConvOutBlock outputs.
+bool SmallConvChainSupported(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers);
+torch::Tensor SmallConvChainCpu(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers);
+
+}  // namespace hddnet::nets
