@@ -409,15 +409,20 @@ Tensor BatchNormRelu(const Tensor& x_in, torch::nn::BatchNorm2dImpl& bn, bool re
   return BatchNormReluFunction::apply(x, weight, bias, mean, invstd, relu);
 }
 
-Tensor BatchNormReluInPlace(Tensor x, torch::nn::BatchNorm2dImpl& bn, bool relu) {
-  TORCH_CHECK(!bn.is_training() && !torch::GradMode::is_enabled(),
-              "BatchNormReluInPlace is for inference: evaluation mode, no autograd");
+std::pair<Tensor, Tensor> InferenceAffine(const torch::nn::BatchNorm2dImpl& bn) {
   auto scale = torch::rsqrt(bn.running_var + bn.options.eps());
   auto shift = -bn.running_mean * scale;
   if (bn.options.affine()) {
     scale = scale * bn.weight;
     shift = shift * bn.weight + bn.bias;
   }
+  return {scale, shift};
+}
+
+Tensor BatchNormReluInPlace(Tensor x, torch::nn::BatchNorm2dImpl& bn, bool relu) {
+  TORCH_CHECK(!bn.is_training() && !torch::GradMode::is_enabled(),
+              "BatchNormReluInPlace is for inference: evaluation mode, no autograd");
+  const auto [scale, shift] = InferenceAffine(bn);
   if (x.scalar_type() == torch::kFloat32 && x.is_contiguous() && x.device().is_cpu()) {
     // One pass per channel plane (the detector's and hand-crafted block's NCHW maps).
     const auto a = scale.to(torch::kFloat32).contiguous(), b = shift.to(torch::kFloat32).contiguous();

@@ -11,9 +11,14 @@
 // types it simply calls the module.
 #include <torch/torch.h>
 
+#include <utility>
+
 namespace hddnet::nets {
 
 torch::Tensor BatchNormRelu(const torch::Tensor& x, torch::nn::BatchNorm2dImpl& bn, bool relu);
+
+// The map x * scale + shift (per channel) that bn applies in evaluation mode.
+std::pair<torch::Tensor, torch::Tensor> InferenceAffine(const torch::nn::BatchNorm2dImpl& bn);
 
 // Inference (evaluation mode, no autograd): the same map applied to x in place, with the
 // running statistics; returns x. For activations the caller owns (a fresh cat or block

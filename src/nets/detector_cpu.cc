@@ -16,6 +16,16 @@ int64_t Reflect(int64_t i, int64_t n) {
   return i;
 }
 
+// Adds row y's integral values to row y + 1's (rows `stride` apart) over [x0, x1), for
+// both integral images.
+__attribute__((target_clones("avx512f", "avx2", "default")))
+void AddRow(double* s, double* s2, int64_t x0, int64_t x1, int64_t stride) {
+  for (int64_t x = x0; x < x1; ++x) {
+    s[stride + x] += s[x];
+    s2[stride + x] += s2[x];
+  }
+}
+
 }  // namespace
 
 torch::Tensor LocalNormCpu(const torch::Tensor& x_in, int k, double clip) {
@@ -31,19 +41,26 @@ torch::Tensor LocalNormCpu(const torch::Tensor& x_in, int k, double clip) {
   for (int64_t bi = 0; bi < b; ++bi) {
     const float* src = x.data_ptr<float>() + bi * h * w;
     float* dst = out.data_ptr<float>() + bi * h * w;
-    // Integral images (double) of the padded image and its square.
+    // Integral images (double) of the padded image and its square: prefix sums along
+    // each row (rows in parallel), then down the columns (columns in parallel).
     std::vector<double> s((ph + 1) * (pw + 1), 0.0), s2((ph + 1) * (pw + 1), 0.0);
-    for (int64_t y = 0; y < ph; ++y) {
-      const float* row = src + idx(y - pad, h) * w;
-      double acc = 0, acc2 = 0;
-      for (int64_t xx = 0; xx < pw; ++xx) {
-        const double v = row[idx(xx - pad, w)];
-        acc += v;
-        acc2 += v * v;
-        s[(y + 1) * (pw + 1) + xx + 1] = s[y * (pw + 1) + xx + 1] + acc;
-        s2[(y + 1) * (pw + 1) + xx + 1] = s2[y * (pw + 1) + xx + 1] + acc2;
+    at::parallel_for(0, ph, 16, [&](int64_t y0, int64_t y1) {
+      for (int64_t y = y0; y < y1; ++y) {
+        const float* row = src + idx(y - pad, h) * w;
+        double acc = 0, acc2 = 0;
+        for (int64_t xx = 0; xx < pw; ++xx) {
+          const double v = row[idx(xx - pad, w)];
+          acc += v;
+          acc2 += v * v;
+          s[(y + 1) * (pw + 1) + xx + 1] = acc;
+          s2[(y + 1) * (pw + 1) + xx + 1] = acc2;
+        }
       }
-    }
+    });
+    at::parallel_for(1, pw + 1, 64, [&](int64_t x0, int64_t x1) {
+      for (int64_t y = 1; y < ph; ++y)
+        AddRow(&s[y * (pw + 1)], &s2[y * (pw + 1)], x0, x1, pw + 1);
+    });
     const double inv = 1.0 / (static_cast<double>(k) * k);
     at::parallel_for(0, h, 16, [&](int64_t y0, int64_t y1) {
       for (int64_t y = y0; y < y1; ++y) {
@@ -82,6 +99,85 @@ inline float SobelY(const float* m, int64_t h, int64_t w, int64_t y, int64_t x) 
 
 }  // namespace
 
+namespace {
+
+// Sobel x and y of the rows up, mid, down at columns [1, w - 1), which have both
+// neighbours: no bounds checks, so the loop vectorises (the border uses SobelX / SobelY).
+__attribute__((target_clones("avx512f", "avx2", "default")))
+void SobelInterior(const float* up, const float* mid, const float* down, int64_t w, float* sx,
+                   float* sy) {
+  for (int64_t x = 1; x + 1 < w; ++x) {
+    sx[x] = (up[x + 1] - up[x - 1]) + 2 * (mid[x + 1] - mid[x - 1]) + (down[x + 1] - down[x - 1]);
+    sy[x] = (down[x - 1] + 2 * down[x] + down[x + 1]) - (up[x - 1] + 2 * up[x] + up[x + 1]);
+  }
+}
+
+// Row y of SobelX and SobelY of m into sx, sy.
+void SobelRow(const float* m, int64_t h, int64_t w, int64_t y, float* sx, float* sy) {
+  const bool inside = y >= 1 && y + 1 < h && w >= 3;
+  if (inside) SobelInterior(m + (y - 1) * w, m + y * w, m + (y + 1) * w, w, sx, sy);
+  for (int64_t x = 0; x < w; ++x) {
+    if (inside && x >= 1 && x + 1 < w) continue;
+    sx[x] = SobelX(m, h, w, y, x);
+    sy[x] = SobelY(m, h, w, y, x);
+  }
+}
+
+// [dx, dx^2, dxx, dy, dy^2, dyy, dx*dy, dxx*dyy, dxy, dxy^2] at one row's n pixels; o: the
+// row in channel 0, channels n_plane apart.
+__attribute__((target_clones("avx512f", "avx2", "default")))
+void SobelProducts(const float* gx, const float* gy, const float* gxx, const float* gyy,
+                   const float* gxy, int64_t n, int64_t plane, float* o) {
+  for (int64_t x = 0; x < n; ++x) {
+    o[1 * plane + x] = gx[x] * gx[x];
+    o[2 * plane + x] = gxx[x];
+    o[4 * plane + x] = gy[x] * gy[x];
+    o[5 * plane + x] = gyy[x];
+    o[6 * plane + x] = gx[x] * gy[x];
+    o[7 * plane + x] = gxx[x] * gyy[x];
+    o[8 * plane + x] = gxy[x];
+    o[9 * plane + x] = gxy[x] * gxy[x];
+  }
+}
+
+}  // namespace
+
+namespace {
+
+// dst[x] += c * src[x] over [x0, x1) (the blur's taps, vectorised).
+__attribute__((target_clones("avx512f", "avx2", "default")))
+void AddScaled(float* dst, const float* src, float c, int64_t x0, int64_t x1) {
+  for (int64_t x = x0; x < x1; ++x) dst[x] += c * src[x];
+}
+
+}  // namespace
+
+torch::Tensor SeparableBlurCpu(const torch::Tensor& x_in, const std::vector<float>& taps) {
+  const auto x = x_in.contiguous();
+  const int64_t planes = x.size(0) * x.size(1), h = x.size(2), w = x.size(3);
+  const int64_t r = static_cast<int64_t>(taps.size()) / 2;
+  auto out = torch::empty_like(x);
+  at::parallel_for(0, planes * h, 16, [&](int64_t begin, int64_t end) {
+    std::vector<float> column(w);
+    for (int64_t i = begin; i < end; ++i) {
+      const int64_t p = i / h, y = i % h;
+      const float* src = x.data_ptr<float>() + p * h * w;
+      // Down the columns into one row, then along it; zero outside (conv2d's padding).
+      std::fill(column.begin(), column.end(), 0.f);
+      for (int64_t t = -r; t <= r; ++t) {
+        if (y + t < 0 || y + t >= h) continue;
+        AddScaled(column.data(), src + (y + t) * w, taps[t + r], 0, w);
+      }
+      float* dst = out.data_ptr<float>() + p * h * w + y * w;
+      std::fill(dst, dst + w, 0.f);
+      for (int64_t t = -r; t <= r; ++t)
+        AddScaled(dst, column.data() + t, taps[t + r], std::max<int64_t>(0, -t),
+                  std::min<int64_t>(w, w - t));
+    }
+  });
+  return out;
+}
+
 torch::Tensor SobelFeaturesCpu(const torch::Tensor& x_in) {
   const auto x = x_in.contiguous();
   const int64_t b = x.size(0), h = x.size(2), w = x.size(3), n = h * w;
@@ -92,30 +188,15 @@ torch::Tensor SobelFeaturesCpu(const torch::Tensor& x_in) {
     float* dx = o;           // channel 0
     float* dy = o + 3 * n;   // channel 3
     at::parallel_for(0, h, 16, [&](int64_t y0, int64_t y1) {
-      for (int64_t y = y0; y < y1; ++y)
-        for (int64_t xx = 0; xx < w; ++xx) {
-          dx[y * w + xx] = SobelX(src, h, w, y, xx);
-          dy[y * w + xx] = SobelY(src, h, w, y, xx);
-        }
+      for (int64_t y = y0; y < y1; ++y) SobelRow(src, h, w, y, dx + y * w, dy + y * w);
     });
     at::parallel_for(0, h, 16, [&](int64_t y0, int64_t y1) {
-      for (int64_t y = y0; y < y1; ++y)
-        for (int64_t xx = 0; xx < w; ++xx) {
-          const int64_t i = y * w + xx;
-          const float gx = dx[i], gy = dy[i];
-          const float gxx = SobelX(dx, h, w, y, xx);
-          const float gyy = SobelY(dy, h, w, y, xx);
-          const float gxy = SobelY(dx, h, w, y, xx);
-          // [dx, dx^2, dxx, dy, dy^2, dyy, dx*dy, dxx*dyy, dxy, dxy^2]
-          o[1 * n + i] = gx * gx;
-          o[2 * n + i] = gxx;
-          o[4 * n + i] = gy * gy;
-          o[5 * n + i] = gyy;
-          o[6 * n + i] = gx * gy;
-          o[7 * n + i] = gxx * gyy;
-          o[8 * n + i] = gxy;
-          o[9 * n + i] = gxy * gxy;
-        }
+      std::vector<float> gxx(w), gxy(w), gyx(w), gyy(w);  // gyx: SobelX of dy, unused
+      for (int64_t y = y0; y < y1; ++y) {
+        SobelRow(dx, h, w, y, gxx.data(), gxy.data());
+        SobelRow(dy, h, w, y, gyx.data(), gyy.data());
+        SobelProducts(dx + y * w, dy + y * w, gxx.data(), gyy.data(), gxy.data(), w, n, o + y * w);
+      }
     });
   }
   return out;

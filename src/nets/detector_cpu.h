@@ -6,11 +6,17 @@
 // temporaries and in oneDNN's poor single-output-channel convolution.
 #include <torch/torch.h>
 
+#include <vector>
+
 namespace hddnet::nets {
 
 // (x - mean) / (1 + std) over k x k with reflect padding (replicate when the image is
 // smaller than the pad), optional clipping; x: B x 1 x H x W float CPU.
 torch::Tensor LocalNormCpu(const torch::Tensor& x, int k, double clip);
+
+// A separable blur with the odd-length taps along y then x, "same" zero padding; any
+// B x C x H x W float CPU tensor.
+torch::Tensor SeparableBlurCpu(const torch::Tensor& x, const std::vector<float>& taps);
 
 // The detector's 10 Sobel channels (see SobelFeatures), zero padding.
 torch::Tensor SobelFeaturesCpu(const torch::Tensor& x);

@@ -47,12 +47,16 @@ torch::Tensor LocalNormGeneric(const torch::Tensor& x, int k, double clip) {
   return y;
 }
 
+std::pair<int64_t, int64_t> PyramidLevelSize(int64_t h, int64_t w, int level, double factor) {
+  const double s = std::pow(factor, level);
+  return {std::max<int64_t>(static_cast<int64_t>(h / s), 1),
+          std::max<int64_t>(static_cast<int64_t>(w / s), 1)};
+}
+
 torch::Tensor PyramidLevel(const torch::Tensor& x, int level, double factor, double sigma) {
   if (level == 0) return x;
-  const double s = std::pow(factor, level);
-  const auto h = static_cast<int64_t>(x.size(2) / s);
-  const auto w = static_cast<int64_t>(x.size(3) / s);
-  return ResizeBilinear(GaussianBlur(x, sigma), std::max<int64_t>(h, 1), std::max<int64_t>(w, 1));
+  const auto [h, w] = PyramidLevelSize(x.size(2), x.size(3), level, factor);
+  return ResizeBilinear(GaussianBlur(x, sigma), h, w);
 }
 
 torch::Tensor SobelFeatures(const torch::Tensor& x, const torch::Tensor& kx,
@@ -121,29 +125,41 @@ torch::Tensor KeyNetImpl::forward(const torch::Tensor& image) {
   const int64_t h = image.size(2), w = image.size(3);
   std::vector<torch::Tensor> levels;
   // Named scopes: the profile's per-stage rows (free when no profiler runs).
+  torch::Tensor blurred;  // every level above the first resizes the same blurred input
   for (int l = 0; l < config_.num_levels; ++l) {
     torch::Tensor f;
     {
       RECORD_USER_SCOPE("hddnet::detector.handcrafted");
-      // HDD-Net's detector: normalised Gaussian sigma 1.5 on the full-resolution input.
-      auto x = LocalNorm(PyramidLevel(image, l, config_.level_factor, 1.5),
-                         config_.local_norm_size, 0.0);
+      // HDD-Net's detector: normalised Gaussian sigma 1.5 on the full-resolution input
+      // (PyramidLevel's definition).
+      torch::Tensor level = image;
+      if (l > 0) {
+        if (!blurred.defined()) blurred = GaussianBlur(image, kDetectorPyramidSigma);
+        const auto [lh, lw] = PyramidLevelSize(h, w, l, config_.level_factor);
+        level = ResizeBilinear(blurred, lh, lw);
+      }
+      auto x = LocalNorm(level, config_.local_norm_size, 0.0);
       f = SobelFeatures(x, sobel_x_, sobel_y_);
     }
     {
       RECORD_USER_SCOPE("hddnet::detector.blocks");
-      f = Blocks(f);
+      levels.push_back(Blocks(f));
     }
-    RECORD_USER_SCOPE("hddnet::detector.head");
-    levels.push_back(ResizeBilinear(f, h, w));
   }
   RECORD_USER_SCOPE("hddnet::detector.head");
+  if (!torch::GradMode::is_enabled() && !final_bn_->is_training() &&
+      SmallConvHeadSupported(levels, last_conv_->weight)) {
+    // Resize, batch-norm and last conv fused, without the full-resolution map.
+    const auto [scale, shift] = InferenceAffine(*final_bn_);
+    auto score = SmallConvHeadCpu(levels, h, w, scale, shift, last_conv_->weight,
+                                  last_conv_->bias, /*relu=*/true);
+    RecordConvFlops(score, last_conv_->weight);
+    return score;
+  }
+  for (auto& level : levels) level = ResizeBilinear(level, h, w);
   auto y = BatchNormReluOwned(torch::cat(levels, 1), *final_bn_, /*relu=*/false);
   torch::Tensor score;
-  if (SmallConvSupported(y, last_conv_->weight)) {
-    score = SmallConvCpu(y, last_conv_->weight, last_conv_->bias, /*relu=*/false);
-  } else if (!torch::GradMode::is_enabled() && y.device().is_cpu() &&
-             y.scalar_type() == torch::kFloat32) {
+  if (!torch::GradMode::is_enabled() && y.device().is_cpu() && y.scalar_type() == torch::kFloat32) {
     score = Conv2dSingleOutputCpu(y, last_conv_->weight, last_conv_->bias);
   } else {
     score = last_conv_->forward(y);

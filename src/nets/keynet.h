@@ -2,6 +2,8 @@
 // Key.Net detector: the one definition used by inference and by training.
 #include <torch/torch.h>
 
+#include <utility>
+
 #include "nets/model_config.h"
 
 namespace hddnet::nets {
@@ -39,7 +41,12 @@ torch::Tensor LocalNorm(const torch::Tensor& x, int k, double clip);
 torch::Tensor LocalNormGeneric(const torch::Tensor& x, int k, double clip);
 
 // Level l of an internal pyramid: normalised Gaussian (sigma) on the full-resolution
-// input, then bilinear resize (align_corners) to floor(H / factor^l).
+// input, then bilinear resize (align_corners) to PyramidLevelSize: floor(H / factor^l) x
+// floor(W / factor^l), at least 1.
 torch::Tensor PyramidLevel(const torch::Tensor& x, int level, double factor, double sigma);
+std::pair<int64_t, int64_t> PyramidLevelSize(int64_t h, int64_t w, int level, double factor);
+
+// The detector's pyramid blur (HDD-Net's, the release's Key.Net: normalised, sigma 1.5).
+inline constexpr double kDetectorPyramidSigma = 1.5;
 
 }  // namespace hddnet::nets

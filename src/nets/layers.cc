@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "nets/batch_norm_relu.h"
+#include "nets/detector_cpu.h"
 
 namespace hddnet::nets {
 
@@ -71,6 +72,10 @@ torch::Tensor GaussianBlur(const torch::Tensor& x, double sigma) {
     sum += taps.back();
   }
   for (auto& t : taps) t = static_cast<float>(t / sum);
+  // The image side needs no gradient: a fused kernel (LibTorch's depthwise convolution
+  // took ~3 ms a 640x480 plane).
+  if (x.device().is_cpu() && x.scalar_type() == torch::kFloat32 && !x.requires_grad())
+    return SeparableBlurCpu(x, taps);
   const auto k = torch::tensor(taps, x.options());
   const int64_t n = static_cast<int64_t>(taps.size());
   const int64_t c = x.size(1);

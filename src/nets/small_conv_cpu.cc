@@ -319,4 +319,109 @@ torch::Tensor SmallConvChainCpu(const torch::Tensor& x_in, const std::vector<Sma
   return out;
 }
 
+bool SmallConvHeadSupported(const std::vector<torch::Tensor>& maps, const torch::Tensor& weight) {
+  if (maps.empty() || weight.dim() != 4 || weight.size(0) != 1) return false;
+  int64_t c = 0;
+  for (const auto& m : maps) {
+    if (m.dim() != 4 || m.size(0) != maps[0].size(0) || m.numel() == 0) return false;
+    c += m.size(1);
+  }
+  // Shapes only, as SmallConvSupported would see the concatenated map.
+  return SmallConvSupported(torch::empty({0, c, 0, 0}, maps[0].options()), weight) &&
+         std::all_of(maps.begin(), maps.end(), [&](const torch::Tensor& m) {
+           return SmallConvSupported(m, torch::empty({1, m.size(1), 1, 1}, weight.options()));
+         });
+}
+
+torch::Tensor SmallConvHeadCpu(const std::vector<torch::Tensor>& maps_in, int64_t h, int64_t w,
+                               const torch::Tensor& scale_in, const torch::Tensor& shift_in,
+                               const torch::Tensor& weight, const torch::Tensor& bias, bool relu) {
+  HDDNET_CHECK(SmallConvHeadSupported(maps_in, weight) && h > 0 && w > 0,
+               "SmallConvHeadCpu: unsupported maps or layer");
+  constexpr int kR = kRowsPerPass<1>;
+  std::vector<torch::Tensor> maps;
+  for (const auto& m : maps_in) maps.push_back(m.contiguous());
+  const int64_t b = maps[0].size(0);
+  const Packed p = Pack(weight, bias, 1);
+  const int k = static_cast<int>(p.k), pad = k / 2;
+  const auto scale = scale_in.to(torch::kFloat32).contiguous();
+  const auto shift = shift_in.to(torch::kFloat32).contiguous();
+  HDDNET_CHECK(scale.numel() == p.c && shift.numel() == p.c, "SmallConvHeadCpu: ", scale.numel(),
+               " scales for ", p.c, " channels");
+  // Per map: the source rows and columns of each output row and column, and their
+  // weights, as upsample_bilinear2d computes them (align_corners: scale (in-1)/(out-1)).
+  struct Axis {
+    std::vector<int64_t> i0, i1;
+    std::vector<float> t;
+  };
+  auto axis = [](int64_t in, int64_t out) {
+    Axis a;
+    const float s = out > 1 ? static_cast<float>(in - 1) / static_cast<float>(out - 1) : 0.f;
+    for (int64_t o = 0; o < out; ++o) {
+      const float src = s * static_cast<float>(o);
+      const int64_t i = std::min<int64_t>(static_cast<int64_t>(src), in - 1);
+      a.i0.push_back(i);
+      a.i1.push_back(i + (i < in - 1 ? 1 : 0));
+      a.t.push_back(src - static_cast<float>(i));
+    }
+    return a;
+  };
+  std::vector<Axis> rows, cols;
+  for (const auto& m : maps) {
+    rows.push_back(axis(m.size(2), h));
+    cols.push_back(axis(m.size(3), w));
+  }
+  const int64_t ring = kR + k - 1;  // the rows one pass of kR output rows reads
+  auto out = torch::empty({b, 1, h, w}, maps[0].options());
+  const int64_t blocks = (h + kR - 1) / kR;
+  const int64_t threads = std::max<int64_t>(1, at::get_num_threads());
+  // Bands of whole kR-row blocks per thread: passes never write another band's rows.
+  at::parallel_for(0, b * blocks, (b * blocks + threads - 1) / threads, [&](int64_t begin, int64_t end) {
+    std::unique_ptr<float[]> buffer(new float[p.c * ring * w]);
+    const Planes lines{buffer.get(), ring * w, ring};
+    for (int64_t i = begin; i < end;) {
+      const int64_t bi = i / blocks, last = std::min(end, (bi + 1) * blocks);
+      // This image's rows, from the first block's halo on.
+      int64_t next = std::max<int64_t>(0, (i - bi * blocks) * kR - pad);
+      for (; i < last; ++i) {
+        const int64_t y0 = (i - bi * blocks) * kR;
+        for (const int64_t upto = std::min<int64_t>(h, y0 + kR + pad); next < upto; ++next) {
+          int64_t ch = 0;
+          for (size_t m = 0; m < maps.size(); ++m) {
+            const auto& map = maps[m];
+            const int64_t mh = map.size(2), mw = map.size(3);
+            const int64_t r0 = rows[m].i0[next], r1 = rows[m].i1[next];
+            const float ty = rows[m].t[next];
+            const bool same = mh == h && mw == w;
+            for (int64_t c = 0; c < map.size(1); ++c, ++ch) {
+              const float* plane = map.data_ptr<float>() + (bi * map.size(1) + c) * mh * mw;
+              const float* a = plane + r0 * mw;
+              const float* d = plane + r1 * mw;
+              const float sc = scale.data_ptr<float>()[ch], sh = shift.data_ptr<float>()[ch];
+              float* dst = lines.Row(ch, next, w);
+              if (same) {
+                const float* src = plane + next * w;
+                for (int64_t x = 0; x < w; ++x) dst[x] = src[x] * sc + sh;
+                continue;
+              }
+              const auto& cx = cols[m];
+              for (int64_t x = 0; x < w; ++x) {
+                const int64_t x0 = cx.i0[x], x1 = cx.i1[x];
+                const float tx = cx.t[x];
+                const float top = (1 - tx) * a[x0] + tx * a[x1];
+                const float bottom = (1 - tx) * d[x0] + tx * d[x1];
+                dst[x] = ((1 - ty) * top + ty * bottom) * sc + sh;
+              }
+            }
+          }
+        }
+        const Layer l{lines, p.c, h, w, p.weights.data(), p.biases.data(),
+                      {out.data_ptr<float>() + bi * h * w, h * w, 0}, relu};
+        RowsOfKernel<1, kR>(l, k, y0);
+      }
+    }
+  });
+  return out;
+}
+
 }  // namespace hddnet::nets

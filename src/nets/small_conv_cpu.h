@@ -42,4 +42,16 @@ struct SmallConvLayer {
 bool SmallConvChainSupported(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers);
 torch::Tensor SmallConvChainCpu(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers);
 
+// The detector's head without its full-resolution map: the channels of `maps` (each
+// B x C_i x h_i x w_i float, resized bilinearly with align_corners to h x w as
+// ResizeBilinear does, then concatenated), mapped per channel by x * scale + shift
+// (inference batch-norm), then conv2d with weight 1 x sum(C_i) x k x k and bias ("same"
+// zero padding), optionally ReLU. The resized, normalised rows exist only in a line
+// buffer per thread: at 1600x1200 the concatenated map alone was 184 MB written and read.
+// Requires SmallConvHeadSupported.
+bool SmallConvHeadSupported(const std::vector<torch::Tensor>& maps, const torch::Tensor& weight);
+torch::Tensor SmallConvHeadCpu(const std::vector<torch::Tensor>& maps, int64_t h, int64_t w,
+                               const torch::Tensor& scale, const torch::Tensor& shift,
+                               const torch::Tensor& weight, const torch::Tensor& bias, bool relu);
+
 }  // namespace hddnet::nets

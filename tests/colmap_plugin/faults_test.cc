@@ -385,10 +385,12 @@ TEST(Faults, KillDuringVerificationResumesToTheUninterruptedResult) {
   const Reference ref = MakeReference(dir);
   // The raw matches are all there: the run goes straight to COLMAP's verifier, which
   // dies with its parent.
-  // After its start line, within half of the reference verification time (runs vary by
-  // tens of percent under load).
+  // After its start line, within 30 % of the reference verification time: runs vary by
+  // tens of percent as the load changes. With half, one full parallel ctest (training
+  // running beside it) failed this test; its log was lost, and the likeliest cause is
+  // kill runs that finished first, the reference having run while the suite was busier.
   KillAndResume("verification", dir, ref.matches_db, "exhaustive_matcher" + ref.verify,
-                {"Geometric verification", 1, 0.5 * ref.verify_seconds, 1}, ref.verified_db);
+                {"Geometric verification", 1, 0.3 * ref.verify_seconds, 1}, ref.verified_db);
 }
 
 // Two runs on a database that a third writer (this test, through the same lock) holds:

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "nets/layers.h"
 #include "test_images.h"
 
 namespace hddnet::nets {
@@ -55,6 +56,23 @@ TEST(KeyNet, FusedCpuKernelsEqualTensorOps) {
   auto fused = SobelFeatures(img, kx, ky);
   auto generic = SobelFeatures(img.clone().requires_grad_(true), kx, ky).detach();
   EXPECT_LT((fused - generic).abs().max().item<float>(), 1e-4);
+  // The pyramid's blur: fused against the depthwise convolutions, 1 and 3 channels, images
+  // smaller than its 7 taps.
+  for (auto shape : {std::vector<int64_t>{2, 1, 45, 70}, std::vector<int64_t>{1, 3, 20, 33},
+                     std::vector<int64_t>{1, 1, 2, 5}, std::vector<int64_t>{1, 2, 1, 1}}) {
+    auto t = torch::rand(shape);
+    auto a = GaussianBlur(t, 1.5);
+    auto b = GaussianBlur(t.clone().requires_grad_(true), 1.5).detach();
+    ASSERT_EQ(a.sizes(), b.sizes());
+    EXPECT_LT((a - b).abs().max().item<float>(), 1e-5) << t.sizes();
+  }
+  // Images without interior pixels in a direction: the fused kernel's border path alone.
+  for (auto [h, w] : {std::pair{1, 1}, std::pair{2, 5}, std::pair{3, 3}, std::pair{6, 2}}) {
+    auto small = torch::rand({1, 1, h, w});
+    auto a = SobelFeatures(small, kx, ky);
+    auto b = SobelFeatures(small.clone().requires_grad_(true), kx, ky).detach();
+    EXPECT_LT((a - b).abs().max().item<float>(), 1e-4) << h << "x" << w;
+  }
   // The detector with and without grad mode (fused last conv) agrees.
   KeyNet net(DetectorConfig{});
   net->eval();

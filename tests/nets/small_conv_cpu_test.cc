@@ -6,6 +6,7 @@
 
 #include "nets/hddnet.h"
 #include "nets/keynet.h"
+#include "nets/layers.h"
 #include "test_images.h"
 
 namespace hddnet::nets {
@@ -80,6 +81,41 @@ TEST(SmallConv, ChainEqualsTheLayersOneAfterAnother) {
                                            {torch::zeros({1, 8, 5, 5}), {}, true}}));  // 1 output
   EXPECT_FALSE(SmallConvChainSupported(x, {{torch::zeros({8, 10, 5, 5}), {}, true},
                                            {torch::zeros({8, 10, 5, 5}), {}, true}}));  // 8 != 10
+}
+
+TEST(SmallConv, HeadEqualsResizeCatAffineConv) {
+  torch::NoGradGuard no_grad;
+  torch::manual_seed(6);
+  if (!SmallConvSupported(torch::zeros({1, 1, 4, 4}), torch::zeros({8, 1, 3, 3})))
+    GTEST_SKIP() << "no AVX-512 on this CPU: the networks use LibTorch's convolution";
+  const int threads = at::get_num_threads();
+  // Output sizes below and above one pass of rows; maps at the output's size, smaller,
+  // and a single row or column.
+  for (auto [b, h, w] : {std::tuple{1, 47, 91}, std::tuple{2, 5, 30}, std::tuple{1, 1, 1},
+                         std::tuple{3, 13, 50}}) {
+    for (int t : {1, 3}) {
+      at::set_num_threads(t);
+      const std::vector<torch::Tensor> maps = {
+          torch::randn({b, 8, h, w}), torch::randn({b, 8, std::max(1, h * 5 / 6), std::max(1, w * 5 / 6)}),
+          torch::randn({b, 3, 1, std::max(1, w / 2)}), torch::randn({b, 5, std::max(1, h / 3), 1})};
+      const auto weight = torch::randn({1, 24, 5, 5}), bias = torch::randn({1});
+      const auto scale = torch::rand({24}) + 0.5, shift = torch::randn({24});
+      std::vector<torch::Tensor> resized;
+      for (const auto& m : maps) resized.push_back(ResizeBilinear(m, h, w));
+      const auto cat = torch::cat(resized, 1) * scale.view({1, -1, 1, 1}) + shift.view({1, -1, 1, 1});
+      const auto expected = torch::conv2d(cat, weight, bias, 1, 2).relu();
+      ASSERT_TRUE(SmallConvHeadSupported(maps, weight));
+      const auto got = SmallConvHeadCpu(maps, h, w, scale, shift, weight, bias, true);
+      ASSERT_EQ(got.sizes(), expected.sizes());
+      EXPECT_LT(MaxRelativeError(got, expected), 1e-5) << b << "x" << h << "x" << w << ", " << t;
+    }
+  }
+  at::set_num_threads(threads);
+  const std::vector<torch::Tensor> maps = {torch::zeros({1, 8, 4, 4}), torch::zeros({1, 8, 3, 3})};
+  EXPECT_FALSE(SmallConvHeadSupported(maps, torch::zeros({8, 16, 5, 5})));  // one output only
+  EXPECT_FALSE(SmallConvHeadSupported(maps, torch::zeros({1, 24, 5, 5})));  // 16 channels
+  EXPECT_FALSE(SmallConvHeadSupported({torch::zeros({1, 8, 4, 4}), torch::zeros({2, 8, 4, 4})},
+                                      torch::zeros({1, 16, 5, 5})));  // batch sizes differ
 }
 
 TEST(SmallConv, RefusesWhatItCannotRun) {
