@@ -3,14 +3,21 @@
 // the wall time of each repetition, the process's peak RSS, and one profiled repetition
 // folded by the `hddnet::extract.*` scopes and by LibTorch operator.
 //
+// Also the stages around Extract that feature_extractor runs: decoding the image file
+// (ReadBitmap + grey, the file as it is) and writing the features into a new database
+// in a temporary folder (one transaction per image: camera, image, keypoints,
+// descriptors, hddnet_features row), each best of the repetitions.
+//
 // Usage: hddnet_extraction_profile --image FILE [--width 1600 --height 1200] [--repeat 3]
 //        [--profile 1] [--HDDNetExtraction.<option> value ...] (feature_extractor's)
 #include <algorithm>
+#include <filesystem>
 #include <iostream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "colmap_plugin/option_manager.h"
+#include "database/database.h"
 #include "features/extractor.h"
 #include "image/bitmap.h"
 #include "training/op_profile.h"
@@ -65,6 +72,45 @@ int main(int argc, char** argv) {
     if (!times.empty())
       std::cout << "best " << times.front() << " s, median " << times[times.size() / 2]
                 << " s; peak RSS " << PeakRssBytes() / (1 << 20) << " MiB\n";
+    // The stages outside Extract, best of max(repeat, 1).
+    double decode = 1e30, write = 1e30;
+    const auto dir = std::filesystem::temp_directory_path() /
+                     ("hddnet_extraction_profile_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir);
+    {
+      auto db = Database::Open((dir / "profile.db").string());
+      for (int r = 0; r < std::max(repeat, 1); ++r) {
+        Timer td;
+        const cv::Mat decoded = ToGrayFloat(ReadBitmap(image_path));
+        decode = std::min(decode, td.ElapsedSeconds());
+        HDDNET_CHECK(!decoded.empty(), "cannot decode '", image_path, "'");
+        Timer tw;
+        Database::Transaction txn(db.get());
+        Camera camera;
+        camera.width = static_cast<uint64_t>(gray.cols);
+        camera.height = static_cast<uint64_t>(gray.rows);
+        camera.params = {1.2 * gray.cols, gray.cols / 2.0, gray.rows / 2.0};
+        camera.model_id = kSimplePinhole;
+        ImageRecord image;
+        image.name = "image" + std::to_string(r) + ".png";
+        image.camera_id = db->WriteCamera(camera);
+        const image_t id = db->WriteImage(image);
+        db->WriteKeypoints(id, k);
+        db->WriteDescriptors(id, d);
+        FeatureRecord record;
+        record.image_id = id;
+        record.descriptor_dim = static_cast<int>(d.cols());
+        record.num_keypoints = static_cast<int>(k.size());
+        record.created_utc = "2000-01-01T00:00:00Z";
+        db->WriteFeatureRecord(record);
+        txn.Commit();
+        write = std::min(write, tw.ElapsedSeconds());
+      }
+    }
+    std::filesystem::remove_all(dir);
+    std::cout << "decode (the file as it is, " << image_path << "): " << decode * 1e3
+              << " ms; database write (" << k.size() << " keypoints, " << d.cols()
+              << "-d descriptors, one transaction): " << write * 1e3 << " ms\n";
     if (profile) {
       auto p = training::ProfileOps([&] { extractor->Extract(gray, cv::Mat(), &k, &d); });
       std::cout << "\n" << p.ToMarkdown(30);
