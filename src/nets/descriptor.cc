@@ -155,6 +155,7 @@ HybridDescriptorImpl::HybridDescriptorImpl(const DescriptorConfig& config) : con
     bank = torch::cat(parts, 0);
   }
   filters_ = register_buffer("fixed_filters", bank.contiguous());
+  filter_taps_ = filters_.ne(0).sum().item<int64_t>();
   const int hc = config_.NumHandcraftedChannels();
   hc_bn_ = register_module(
       "hc_bn", torch::nn::BatchNorm2d(
@@ -191,6 +192,9 @@ HybridDescriptorImpl::HybridDescriptorImpl(const DescriptorConfig& config) : con
 }
 
 torch::Tensor HybridDescriptorImpl::HandcraftedFeatures(const torch::Tensor& x) {
+  // Its FLOPs for the profile: 2 per non-zero filter tap and pixel (the pooling's
+  // comparisons are not counted).
+  RecordFlops(2 * x.size(0) * x.size(2) * x.size(3) * filter_taps_);
   if (x.device().is_cpu() && x.scalar_type() == torch::kFloat32 && !x.requires_grad())
     return HandcraftedFeaturesCpu(x, filters_, config_);
   return HandcraftedFeaturesGeneric(x);

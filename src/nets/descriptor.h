@@ -49,6 +49,7 @@ class HybridDescriptorImpl : public torch::nn::Module {
   static constexpr int64_t kStride = DescriptorConfig::kStride;
   DescriptorConfig config_;
   torch::Tensor filters_;  // buffer: the oriented filter bank
+  int64_t filter_taps_ = 0;  // its non-zero taps (the profile's FLOP count)
   torch::nn::BatchNorm2d hc_bn_{nullptr};
   torch::nn::Sequential trunk_{nullptr};
   torch::nn::Sequential fusion_{nullptr};
