@@ -319,6 +319,18 @@ torch::Tensor SmallConvChainCpu(const torch::Tensor& x_in, const std::vector<Sma
   return out;
 }
 
+namespace {
+
+// dst = ((1 - t) * a + t * b) * scale + shift: the vertical half of a bilinear resize and
+// an inference batch-norm.
+__attribute__((target_clones("avx512f", "avx2", "default")))
+void BlendAffine(const float* a, const float* b, float t, float scale, float shift, int64_t n,
+                 float* dst) {
+  for (int64_t x = 0; x < n; ++x) dst[x] = ((1 - t) * a[x] + t * b[x]) * scale + shift;
+}
+
+}  // namespace
+
 bool SmallConvHeadSupported(const std::vector<torch::Tensor>& maps, const torch::Tensor& weight) {
   if (maps.empty() || weight.dim() != 4 || weight.size(0) != 1) return false;
   int64_t c = 0;
@@ -379,10 +391,31 @@ torch::Tensor SmallConvHeadCpu(const std::vector<torch::Tensor>& maps_in, int64_
   at::parallel_for(0, b * blocks, (b * blocks + threads - 1) / threads, [&](int64_t begin, int64_t end) {
     std::unique_ptr<float[]> buffer(new float[p.c * ring * w]);
     const Planes lines{buffer.get(), ring * w, ring};
+    // Per channel, two source rows resized along x, and which rows they are.
+    std::unique_ptr<float[]> cache(new float[p.c * 2 * w]);
+    std::vector<int64_t> cached(static_cast<size_t>(p.c * 2), -1);
+    // Row r of channel ch's plane resized along x (from the cache, or into the slot that
+    // does not hold row `keep`).
+    auto resized = [&](int64_t ch, const float* plane, int64_t mw, const Axis& cx, int64_t r,
+                       int64_t keep) -> const float* {
+      int64_t* id = &cached[2 * ch];
+      for (int slot = 0; slot < 2; ++slot)
+        if (id[slot] == r) return cache.get() + (2 * ch + slot) * w;
+      const int slot = id[0] == keep ? 1 : 0;
+      float* dst = cache.get() + (2 * ch + slot) * w;
+      const float* src = plane + r * mw;
+      for (int64_t x = 0; x < w; ++x) {
+        const float tx = cx.t[x];
+        dst[x] = (1 - tx) * src[cx.i0[x]] + tx * src[cx.i1[x]];
+      }
+      id[slot] = r;
+      return dst;
+    };
     for (int64_t i = begin; i < end;) {
       const int64_t bi = i / blocks, last = std::min(end, (bi + 1) * blocks);
       // This image's rows, from the first block's halo on.
       int64_t next = std::max<int64_t>(0, (i - bi * blocks) * kR - pad);
+      std::fill(cached.begin(), cached.end(), -1);  // rows of the previous image
       for (; i < last; ++i) {
         const int64_t y0 = (i - bi * blocks) * kR;
         for (const int64_t upto = std::min<int64_t>(h, y0 + kR + pad); next < upto; ++next) {
@@ -395,23 +428,17 @@ torch::Tensor SmallConvHeadCpu(const std::vector<torch::Tensor>& maps_in, int64_
             const bool same = mh == h && mw == w;
             for (int64_t c = 0; c < map.size(1); ++c, ++ch) {
               const float* plane = map.data_ptr<float>() + (bi * map.size(1) + c) * mh * mw;
-              const float* a = plane + r0 * mw;
-              const float* d = plane + r1 * mw;
               const float sc = scale.data_ptr<float>()[ch], sh = shift.data_ptr<float>()[ch];
               float* dst = lines.Row(ch, next, w);
               if (same) {
-                const float* src = plane + next * w;
-                for (int64_t x = 0; x < w; ++x) dst[x] = src[x] * sc + sh;
+                BlendAffine(plane + next * w, plane + next * w, 0.f, sc, sh, w, dst);
                 continue;
               }
-              const auto& cx = cols[m];
-              for (int64_t x = 0; x < w; ++x) {
-                const int64_t x0 = cx.i0[x], x1 = cx.i1[x];
-                const float tx = cx.t[x];
-                const float top = (1 - tx) * a[x0] + tx * a[x1];
-                const float bottom = (1 - tx) * d[x0] + tx * d[x1];
-                dst[x] = ((1 - ty) * top + ty * bottom) * sc + sh;
-              }
+              // Source rows resized along x once each, kept while output rows use them
+              // (up to 1.44 output rows per source row at the detector's scales).
+              const float* top = resized(ch, plane, mw, cols[m], r0, r1);
+              const float* bottom = resized(ch, plane, mw, cols[m], r1, r0);
+              BlendAffine(top, bottom, ty, sc, sh, w, dst);
             }
           }
         }
