@@ -158,11 +158,17 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
         if (!base_dense.defined()) base_dense = model_->descriptor->forward(inputs[base]);
         dense = base_dense;
       }
-      // Sampled and normalised in float (bf16 maps included).
-      level_desc[l] = nets::SampleDescriptors(dense.to(torch::kFloat32), pts.to(device_))[0]
-                          .to(torch::kCPU)
-                          .contiguous();
+      // Sampled and normalised in float (bf16 maps included); a scope of its own inside
+      // the descriptor's.
+      {
+        RECORD_USER_SCOPE("hddnet::extract.sampling");
+        level_desc[l] = nets::SampleDescriptors(dense.to(torch::kFloat32), pts.to(device_))[0]
+                            .to(torch::kCPU)
+                            .contiguous();
+      }
     }
+
+    RECORD_USER_SCOPE("hddnet::extract.selection");
 
     keypoints->assign(budgets.size(), {});
     descriptors->assign(budgets.size(), {});
