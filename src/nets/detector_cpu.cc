@@ -26,6 +26,21 @@ void AddRow(double* s, double* s2, int64_t x0, int64_t x1, int64_t stride) {
   }
 }
 
+// One row of LocalNorm from the integral images' rows a, c (and a2, c2 of the squares)
+// above and below its windows.
+__attribute__((target_clones("avx512f", "avx2", "default")))
+void NormaliseRow(const double* a, const double* c, const double* a2, const double* c2,
+                  const float* src, int64_t w, int k, double inv, double clip, float* dst) {
+  for (int64_t xx = 0; xx < w; ++xx) {
+    const double mean = (c[xx + k] - c[xx] - a[xx + k] + a[xx]) * inv;
+    const double mean2 = (c2[xx + k] - c2[xx] - a2[xx + k] + a2[xx]) * inv;
+    const double sd = std::sqrt(std::abs(mean2 - mean * mean)) + 1e-10;
+    double v = (src[xx] - mean) / (1.0 + sd);
+    if (clip > 0) v = std::clamp(v, -clip, clip);
+    dst[xx] = static_cast<float>(v);
+  }
+}
+
 }  // namespace
 
 torch::Tensor LocalNormCpu(const torch::Tensor& x_in, int k, double clip) {
@@ -64,18 +79,8 @@ torch::Tensor LocalNormCpu(const torch::Tensor& x_in, int k, double clip) {
     const double inv = 1.0 / (static_cast<double>(k) * k);
     at::parallel_for(0, h, 16, [&](int64_t y0, int64_t y1) {
       for (int64_t y = y0; y < y1; ++y) {
-        const double* a = &s[y * (pw + 1)];
-        const double* c = &s[(y + k) * (pw + 1)];
-        const double* a2 = &s2[y * (pw + 1)];
-        const double* c2 = &s2[(y + k) * (pw + 1)];
-        for (int64_t xx = 0; xx < w; ++xx) {
-          const double mean = (c[xx + k] - c[xx] - a[xx + k] + a[xx]) * inv;
-          const double mean2 = (c2[xx + k] - c2[xx] - a2[xx + k] + a2[xx]) * inv;
-          const double sd = std::sqrt(std::abs(mean2 - mean * mean)) + 1e-10;
-          double v = (src[y * w + xx] - mean) / (1.0 + sd);
-          if (clip > 0) v = std::clamp(v, -clip, clip);
-          dst[y * w + xx] = static_cast<float>(v);
-        }
+        NormaliseRow(&s[y * (pw + 1)], &s[(y + k) * (pw + 1)], &s2[y * (pw + 1)],
+                     &s2[(y + k) * (pw + 1)], src + y * w, w, k, inv, clip, dst + y * w);
       }
     });
   }
