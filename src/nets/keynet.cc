@@ -124,8 +124,8 @@ torch::Tensor KeyNetImpl::Blocks(const torch::Tensor& f) {
 torch::Tensor KeyNetImpl::forward(const torch::Tensor& image) {
   const int64_t h = image.size(2), w = image.size(3);
   std::vector<torch::Tensor> levels;
-  // Named scopes: the profile's per-stage rows (free when no profiler runs).
   torch::Tensor blurred;  // every level above the first resizes the same blurred input
+  // Named scopes: the profile's per-stage rows (free when no profiler runs).
   for (int l = 0; l < config_.num_levels; ++l) {
     torch::Tensor f;
     {
