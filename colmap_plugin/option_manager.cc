@@ -107,6 +107,9 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
       "auto (bf16 where the CPU has AVX512-BF16 or AMX, else fp32), fp32, or bf16: "
       "the networks' convolutions in bfloat16");
   Add("HDDNetExtraction.nms_size", &e->nms_size, "non-maximum suppression window (odd, px)");
+  Add("HDDNetExtraction.level_quota_exponent", &e->level_quota_exponent,
+      "each pyramid level's share of the keypoints grows with its area^exponent "
+      "(1: the release, half on the finest level; 0: equal shares)");
   Add("HDDNetExtraction.border_size", &e->border_size, "border without keypoints (px)");
   Add("HDDNetExtraction.strip_pixels", &e->strip_pixels,
       "the descriptor runs on strips of about this many pixels: less bounds memory, "

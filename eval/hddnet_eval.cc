@@ -111,6 +111,9 @@ int RunHomography(int argc, char** argv) {
        po::value(&hx.subpixel_refinement)->default_value(hx.subpixel_refinement),
        "HDD-Net keypoints refined to sub-pixel positions on the score map (0: integer "
        "pixels of each pyramid level, the release)")
+      ("level_quota_exponent",
+       po::value(&hx.level_quota_exponent)->default_value(hx.level_quota_exponent),
+       "HDD-Net keypoints per level grow with level area^exponent (1: the release)")
       ("colmap", po::value(&colmap_options.colmap_executable)->default_value("colmap"),
        "COLMAP executable")
       ("root_sift", po::value(&opencv_options.root_sift)->default_value(false),

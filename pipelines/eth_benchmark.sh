@@ -11,6 +11,7 @@
 #       [--allow_untrained_model 0|1]   (smoke runs only: the row is labelled UNTRAINED)
 #       [--preset default|release|fast]  (HDD-Net extraction preset, README)
 #       [--matching_options "--HDDNetMatching.max_ratio 1 ..."]  (HDD-Net matcher options)
+#       [--extraction_options "--HDDNetExtraction.nms_size 9 ..."]  (HDD-Net extractor options)
 #
 # A scene is a folder with images/ (or images directly) and optionally gt_dense_cameras/
 # (Strecha *.camera files) or sparse_gt/ (a COLMAP text model). Writes OUT/results.md,
@@ -22,7 +23,7 @@
 set -euo pipefail
 
 OUT=""; SCENES=""; METHODS="sift hddnet"; BUILD="build"; MAXF=2048; MAXSIZE=1600
-MODEL=""; THREADS=$(nproc); UNTRAINED=0; PRESET=default; MATCHOPTS=""
+MODEL=""; THREADS=$(nproc); UNTRAINED=0; PRESET=default; MATCHOPTS=""; EXTOPTS=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --output_path) OUT="$2"; shift 2 ;;
@@ -36,7 +37,8 @@ while [[ $# -gt 0 ]]; do
     --allow_untrained_model) UNTRAINED="$2"; shift 2 ;;
     --preset) PRESET="$2"; shift 2 ;;
     --matching_options) MATCHOPTS="$2"; shift 2 ;;
-    -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
+    --extraction_options) EXTOPTS="$2"; shift 2 ;;
+    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
 done
@@ -87,11 +89,12 @@ for scene in $SCENES; do
           --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" || status="failed: matching"; }
         t2=$(now); t_match=$(elapsed "$t1" "$t2"); t_ver="(in matching)"
       elif [[ "$method" == "hddnet" ]]; then
+        # shellcheck disable=SC2086  # $EXTOPTS: "--option value ..." pairs, split on purpose
         stage "$log" "$HDD" feature_extractor --database_path "$db" --image_path "$imgs" \
           --image_list_path "$w/image_list.txt" --HDDNetExtraction.model_path "$MODEL" \
           --HDDNetExtraction.max_num_features "$MAXF" --HDDNetExtraction.max_image_size "$MAXSIZE" \
           --HDDNetExtraction.num_threads "$THREADS" --HDDNetExtraction.allow_untrained_model "$UNTRAINED" \
-          --HDDNetExtraction.preset "$PRESET" \
+          --HDDNetExtraction.preset "$PRESET" $EXTOPTS \
           || status="failed: extraction"
         t1=$(now); t_ext=$(elapsed "$t0" "$t1")
         # Word-split on purpose: "--option value ..." pairs.
@@ -171,7 +174,7 @@ done
 {
   echo "# ETH SfM benchmark protocol: results"
   echo
-  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED --preset $PRESET${MATCHOPTS:+ --matching_options \"$MATCHOPTS\"}\`"
+  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED --preset $PRESET${MATCHOPTS:+ --matching_options \"$MATCHOPTS\"}${EXTOPTS:+ --extraction_options \"$EXTOPTS\"}\`"
   echo
   echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL, preset $PRESET"
   echo

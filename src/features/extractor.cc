@@ -129,7 +129,8 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     std::vector<std::vector<int>> takes;
     std::vector<int> take_max(levels.size(), 0);
     for (int b : budgets) {
-      takes.push_back(TakePerLevel(counts, PointsPerLevel(b, areas)));
+      takes.push_back(
+          TakePerLevel(counts, PointsPerLevel(b, areas, options_.level_quota_exponent)));
       for (size_t l = 0; l < levels.size(); ++l) take_max[l] = std::max(take_max[l], takes.back()[l]);
     }
 

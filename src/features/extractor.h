@@ -57,6 +57,11 @@ struct HDDNetExtractionOptions {
   // whole levels.
   int64_t strip_pixels = 1 << 19;
   int nms_size = 15;     // odd, window side in pixels of each level
+  // Level l's share of the budget is proportional to area_l^level_quota_exponent: 1 is
+  // the release (half of the points on the finest level), 0 an equal share per level,
+  // in between favours coarser (larger-scale) keypoints less strongly. Measured on
+  // Oxford-affine and ETH (models/README.md, "Keypoints per level").
+  double level_quota_exponent = 1.0;
   int border_size = 15;  // pixels of each level's border without keypoints
   // Refuse models with random weights unless this is set (tests, smoke runs).
   bool allow_untrained_model = false;

@@ -50,12 +50,17 @@ void RefinePeaks(const cv::Mat& score, std::vector<ScorePeak>* peaks) {
   }
 }
 
-std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas) {
+std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas,
+                                double exponent) {
+  std::vector<double> w;
   double total = 0;
-  for (double a : level_areas) total += a;
-  std::vector<int> q;
   for (double a : level_areas) {
-    q.push_back(total > 0 ? static_cast<int>(std::floor(num_points * a / total)) : 0);
+    w.push_back(a > 0 ? std::pow(a, exponent) : 0.0);
+    total += w.back();
+  }
+  std::vector<int> q;
+  for (double x : w) {
+    q.push_back(total > 0 ? static_cast<int>(std::floor(num_points * x / total)) : 0);
   }
   return q;
 }

@@ -28,8 +28,10 @@ std::vector<ScorePeak> FindLocalMaxima(const cv::Mat& score, int nms_size, int b
 // (0, 0); offsets are clamped to half a pixel so a peak never leaves its own pixel.
 void RefinePeaks(const cv::Mat& score, std::vector<ScorePeak>* peaks);
 
-// quota_l = floor(num_points * area_l / sum(area)).
-std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas);
+// quota_l = floor(num_points * w_l / sum(w)), w_l = area_l^exponent (1: the release's
+// quotas proportional to area; 0: equal quotas).
+std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas,
+                                double exponent = 1.0);
 
 // Given each level's candidates (sorted by decreasing score) and quotas, returns how
 // many candidates each level keeps: level l may take its quota plus whatever earlier

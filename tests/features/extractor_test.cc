@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <map>
 #include <set>
 #include <opencv2/imgproc.hpp>
 
@@ -137,6 +138,32 @@ TEST(Extractor, MultiScaleKeypointsCarryTheirLevelScaleInOriginalPixels) {
           << preset << " " << x << "," << y;
     }
   }
+}
+
+// level_quota_exponent moves the budget between levels: with candidates to spare on
+// every level, exponent 0 gives each of the 6 levels exactly its equal share, and the
+// release's 1 puts about half of it on the finest level (areas 1, 1/2, 1/4, ...).
+TEST(Extractor, LevelQuotaExponentSetsKeypointsPerLevel) {
+  cv::Mat img(480, 640, CV_32FC1);
+  cv::RNG rng(7);
+  rng.fill(img, cv::RNG::UNIFORM, 0.0, 1.0);
+  cv::GaussianBlur(img, img, cv::Size(0, 0), 1.5);
+  std::map<double, std::vector<int>> per_level;
+  for (double e : {1.0, 0.0}) {
+    auto o = TestOptions();
+    o.level_quota_exponent = e;
+    o.max_num_features = 60;
+    auto ex = FeatureExtractor::Create(o);
+    FeatureKeypoints kps;
+    FeatureDescriptors desc;
+    ex->Extract(img, cv::Mat(), &kps, &desc);
+    std::vector<int> n(o.num_levels_down + 1, 0);
+    for (const auto& k : kps) ++n.at(k.level);
+    per_level[e] = n;
+  }
+  EXPECT_EQ(per_level[0.0], std::vector<int>(6, 10));
+  // floor(60 * area_l / sum(area)) of the levels' areas (640x480, 452x340, ...).
+  EXPECT_EQ(per_level[1.0], (std::vector<int>{30, 15, 7, 3, 1, 0}));
 }
 
 // Describing on the input image's map changes descriptors of other levels only: the

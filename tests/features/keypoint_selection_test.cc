@@ -109,6 +109,17 @@ TEST(PointsPerLevel, ProportionalToArea) {
   EXPECT_EQ(q, (std::vector<int>{1032, 516, 258, 129, 64, 32, 16}));  // the release's numbers
 }
 
+TEST(PointsPerLevel, ExponentShiftsTheBudgetToCoarseLevels) {
+  std::vector<double> areas;
+  for (int l = 0; l < 6; ++l) areas.push_back(std::pow(2.0, -l));
+  EXPECT_EQ(PointsPerLevel(600, areas, 0.0), (std::vector<int>{100, 100, 100, 100, 100, 100}));
+  // Exponent 0.5: weights 2^(-l/2), sum 2.988 -> floor(2048 w_l / sum).
+  const auto q = PointsPerLevel(2048, areas, 0.5);
+  EXPECT_EQ(q, (std::vector<int>{685, 484, 342, 242, 171, 121}));
+  EXPECT_EQ(PointsPerLevel(2048, areas, 1.0), PointsPerLevel(2048, areas));
+  EXPECT_EQ(PointsPerLevel(10, {0.0, 1.0}, 0.0), (std::vector<int>{0, 10}));  // empty level
+}
+
 TEST(TakePerLevel, DeficitCarriesForward) {
   // Level 0 has only 3 candidates of its 10: the 7 missing go to level 1, whose 20
   // candidates cover 5 + 7; level 2 gets its own 2.
