@@ -45,6 +45,9 @@ std::string SequenceGroup(const std::string& sequence_name) {
       underscore == std::string::npos ? sequence_name : sequence_name.substr(0, underscore);
   if (prefix == "v") return "viewpoint";
   if (prefix == "i") return "illumination";
+  // The Oxford-affine layout's other prefixes (../shared/data/README.md).
+  if (prefix == "b") return "blur";
+  if (prefix == "j") return "JPEG";
   return prefix;
 }
 

@@ -45,8 +45,9 @@ struct HomographyDataset {
   std::vector<SkippedSequence> skipped;       // sorted by name
 };
 
-// "v_graf" -> "viewpoint", "i_leuven" -> "illumination", "b_bikes" -> "b"; a name
-// without '_' is its own group.
+// "v_graf" -> "viewpoint", "i_leuven" -> "illumination", "b_bikes" -> "blur",
+// "j_ubc" -> "JPEG"; another prefix is its own group ("x_y" -> "x"), as is a name
+// without '_'.
 std::string SequenceGroup(const std::string& sequence_name);
 
 // Reads a 3x3 homography (three lines of three numbers). Throws Error naming the

@@ -28,8 +28,9 @@ std::string Fresh(const std::string& name) {
 TEST(HPatches, GroupsComeFromTheFolderPrefix) {
   EXPECT_EQ(SequenceGroup("v_graf"), "viewpoint");
   EXPECT_EQ(SequenceGroup("i_leuven"), "illumination");
-  EXPECT_EQ(SequenceGroup("b_bikes"), "b");
-  EXPECT_EQ(SequenceGroup("j_ubc_extra"), "j");
+  EXPECT_EQ(SequenceGroup("b_bikes"), "blur");
+  EXPECT_EQ(SequenceGroup("j_ubc_extra"), "JPEG");
+  EXPECT_EQ(SequenceGroup("x_other"), "x");
   EXPECT_EQ(SequenceGroup("plain"), "plain");
 }
 
