@@ -96,10 +96,13 @@ void CheckFeatures(const ImageFeatures& f, const char* which) {
                f.descriptors.rows(), " descriptors");
 }
 
+// The paper's order of Oxford-affine's groups; other groups follow by name.
 int GroupRank(const std::string& group) {
   if (group == "viewpoint") return 0;
   if (group == "illumination") return 1;
-  return 2;
+  if (group == "blur") return 2;
+  if (group == "JPEG") return 3;
+  return 4;
 }
 
 }  // namespace

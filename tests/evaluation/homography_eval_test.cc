@@ -297,17 +297,19 @@ TEST(HomographyEval, GroupAndThresholdBookkeeping) {
   add("i_one", "illumination", 3.0, 2);  // wrong at 2 px, right at 5 px
   add("v_one", "viewpoint", 0.0, 3);
   add("v_two", "viewpoint", 3.0, 4);
-  add("b_one", "b", 0.0, 5);
+  add("j_one", "JPEG", 0.0, 6);
+  add("b_one", "blur", 0.0, 5);
 
   const HomographyEvalSummary s = EvaluateHomographyPairs(pairs, 40, options);
-  ASSERT_EQ(s.pairs.size(), 5u);
+  ASSERT_EQ(s.pairs.size(), 6u);
   EXPECT_EQ(s.pairs[3].sequence, "v_two");
   EXPECT_EQ(s.pairs[3].image2, 5);
   std::vector<std::string> names;
   for (const auto& g : s.groups) names.push_back(g.group);
-  EXPECT_EQ(names, (std::vector<std::string>{"viewpoint", "illumination", "b", "x", "overall"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"viewpoint", "illumination", "blur", "JPEG", "x",
+                                             "overall"}));
   EXPECT_EQ(s.FindGroup("viewpoint")->num_pairs, 2);
-  EXPECT_EQ(s.overall().num_pairs, 5);
+  EXPECT_EQ(s.overall().num_pairs, 6);
   EXPECT_EQ(s.FindGroup("nope"), nullptr);
   EXPECT_EQ(s.ThresholdIndex(5), 1);
   EXPECT_EQ(s.ThresholdIndex(3), -1);
@@ -315,9 +317,9 @@ TEST(HomographyEval, GroupAndThresholdBookkeeping) {
   EXPECT_DOUBLE_EQ(s.FindGroup("viewpoint")->mma[1], 1.0);
   EXPECT_DOUBLE_EQ(s.FindGroup("illumination")->mma[0], 0.0);
   EXPECT_DOUBLE_EQ(s.FindGroup("x")->mma[0], 1.0);
-  EXPECT_DOUBLE_EQ(s.overall().mma[0], 3.0 / 5.0);
+  EXPECT_DOUBLE_EQ(s.overall().mma[0], 4.0 / 6.0);
   EXPECT_DOUBLE_EQ(s.overall().mma[1], 1.0);
-  EXPECT_DOUBLE_EQ(s.overall().num_correct[0], 3 * 40 / 5.0);
+  EXPECT_DOUBLE_EQ(s.overall().num_correct[0], 4 * 40 / 6.0);
   EXPECT_DOUBLE_EQ(s.overall().num_keypoints, 40);
 
   pairs[0].group = "overall";
