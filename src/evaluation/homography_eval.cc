@@ -96,15 +96,6 @@ void CheckFeatures(const ImageFeatures& f, const char* which) {
                f.descriptors.rows(), " descriptors");
 }
 
-// The paper's order of Oxford-affine's groups; other groups follow by name.
-int GroupRank(const std::string& group) {
-  if (group == "viewpoint") return 0;
-  if (group == "illumination") return 1;
-  if (group == "blur") return 2;
-  if (group == "JPEG") return 3;
-  return 4;
-}
-
 }  // namespace
 
 MatchingOptions HomographyEvalOptions::MutualNearestNeighbours() {
@@ -240,7 +231,7 @@ std::vector<GroupMetrics> AggregateByGroup(const std::vector<PairMetrics>& pairs
     if (std::find(names.begin(), names.end(), p.group) == names.end()) names.push_back(p.group);
   }
   std::sort(names.begin(), names.end(), [](const std::string& a, const std::string& b) {
-    const int ra = GroupRank(a), rb = GroupRank(b);
+    const int ra = SequenceGroupRank(a), rb = SequenceGroupRank(b);
     return ra != rb ? ra < rb : a < b;
   });
   names.push_back("overall");

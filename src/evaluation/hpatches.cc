@@ -39,16 +39,26 @@ void HomographyDatasetOptions::Check() const {
                max_long_side, "x", max_short_side);
 }
 
+const std::vector<NamedSequenceGroup>& NamedSequenceGroups() {
+  static const std::vector<NamedSequenceGroup> groups = {
+      {"v", "viewpoint"}, {"i", "illumination"}, {"b", "blur"}, {"j", "JPEG"}};
+  return groups;
+}
+
 std::string SequenceGroup(const std::string& sequence_name) {
   const size_t underscore = sequence_name.find('_');
   const std::string prefix =
       underscore == std::string::npos ? sequence_name : sequence_name.substr(0, underscore);
-  if (prefix == "v") return "viewpoint";
-  if (prefix == "i") return "illumination";
-  // The Oxford-affine layout's other prefixes (../shared/data/README.md).
-  if (prefix == "b") return "blur";
-  if (prefix == "j") return "JPEG";
+  for (const NamedSequenceGroup& g : NamedSequenceGroups())
+    if (prefix == g.prefix) return g.name;
   return prefix;
+}
+
+int SequenceGroupRank(const std::string& group) {
+  const auto& groups = NamedSequenceGroups();
+  int rank = 0;
+  while (rank < static_cast<int>(groups.size()) && group != groups[rank].name) ++rank;
+  return rank;
 }
 
 Eigen::Matrix3d ReadHomographyFile(const std::string& path) {

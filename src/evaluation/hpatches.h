@@ -3,7 +3,7 @@
 // 1..6 (any image extension) and text files H_1_k, the 3x3 homography that maps
 // pixel coordinates of image 1 to image k. Pixel coordinates here are OpenCV's:
 // the origin is the centre of the first pixel. The folder prefix before '_' gives
-// the group: v_ viewpoint, i_ illumination, any other prefix its own group.
+// the group (SequenceGroup).
 #include <Eigen/Core>
 #include <string>
 #include <vector>
@@ -24,7 +24,7 @@ struct HomographyDatasetOptions {
 
 struct HomographySequence {
   std::string name;   // folder name, e.g. "v_graf"
-  std::string group;  // "viewpoint", "illumination", or the folder prefix
+  std::string group;  // SequenceGroup(name)
   std::string dir;
   // Index k - 1 describes image k; homographies[0] is the identity.
   std::vector<std::string> image_paths;
@@ -45,10 +45,21 @@ struct HomographyDataset {
   std::vector<SkippedSequence> skipped;       // sorted by name
 };
 
+// The groups named by a folder prefix (HPatches' v_ / i_, Oxford-affine's b_ / j_:
+// ../shared/data/README.md), in the paper's order, which reports follow.
+struct NamedSequenceGroup {
+  const char* prefix;
+  const char* name;
+};
+const std::vector<NamedSequenceGroup>& NamedSequenceGroups();
+
 // "v_graf" -> "viewpoint", "i_leuven" -> "illumination", "b_bikes" -> "blur",
 // "j_ubc" -> "JPEG"; another prefix is its own group ("x_y" -> "x"), as is a name
 // without '_'.
 std::string SequenceGroup(const std::string& sequence_name);
+
+// A group's place in NamedSequenceGroups(); every other group ranks after them.
+int SequenceGroupRank(const std::string& group);
 
 // Reads a 3x3 homography (three lines of three numbers). Throws Error naming the
 // file for a missing, unreadable, non-3x3 or singular matrix.

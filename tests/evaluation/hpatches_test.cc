@@ -34,6 +34,20 @@ TEST(HPatches, GroupsComeFromTheFolderPrefix) {
   EXPECT_EQ(SequenceGroup("plain"), "plain");
 }
 
+TEST(HPatches, NamedGroupsRankInThePapersOrder) {
+  EXPECT_EQ(SequenceGroupRank("viewpoint"), 0);
+  EXPECT_EQ(SequenceGroupRank("illumination"), 1);
+  EXPECT_EQ(SequenceGroupRank("blur"), 2);
+  EXPECT_EQ(SequenceGroupRank("JPEG"), 3);
+  EXPECT_EQ(SequenceGroupRank("x"), 4);
+  // Every named group's prefix maps to it, and its rank is its place in the list.
+  const auto& groups = NamedSequenceGroups();
+  for (size_t i = 0; i < groups.size(); ++i) {
+    EXPECT_EQ(SequenceGroup(std::string(groups[i].prefix) + "_seq"), groups[i].name);
+    EXPECT_EQ(SequenceGroupRank(groups[i].name), static_cast<int>(i));
+  }
+}
+
 TEST(HPatches, ReadsHomographyFiles) {
   const std::string dir = Fresh("hfiles");
   WriteFileAtomic(dir + "/ok", "  1.5 0 -3.25e1 \n\n0 2 4\n1e-4 0 1   \n");
