@@ -114,6 +114,9 @@ int RunHomography(int argc, char** argv) {
       ("level_quota_exponent",
        po::value(&hx.level_quota_exponent)->default_value(hx.level_quota_exponent),
        "HDD-Net keypoints per level grow with level area^exponent (1: the release)")
+      ("cross_level_radius",
+       po::value(&hx.cross_level_radius)->default_value(hx.cross_level_radius),
+       "HDD-Net: skip keypoints within this many input pixels of one on a finer level")
       ("colmap", po::value(&colmap_options.colmap_executable)->default_value("colmap"),
        "COLMAP executable")
       ("root_sift", po::value(&opencv_options.root_sift)->default_value(false),

@@ -18,6 +18,7 @@
 # Options: [--methods "sift hddnet"] [--max_num_features 8000] [--num_neighbors 20]
 #       [--build_path build] [--model_path M] [--preset default] [--num_threads N]
 #       [--max_error 12] [--scene NAME] [--allow_untrained_model 0|1]
+#       [--extraction_options "--HDDNetExtraction.cross_level_radius 2 ..."]  (HDD-Net extractor)
 #
 # Pairs: --pairs_path (e.g. Aachen's image_pairs_to_match.txt) is matched as given;
 # without it, reference pairs are the --num_neighbors most covisible images of an NVM
@@ -33,7 +34,7 @@ set -euo pipefail
 
 OUT=""; IMAGES=""; REF=""; INTR=""; QUERIES=""; PAIRS=""; TEMPLATE=""; GT=""; GTCAMS=""
 QEVERY=3; METHODS="sift hddnet"; MAXF=8000; NN=20; BUILD="build"; MODEL=""; PRESET=default
-THREADS=$(nproc); MAXERR=12; SCENE=""; UNTRAINED=0
+THREADS=$(nproc); MAXERR=12; SCENE=""; UNTRAINED=0; EXTOPTS=""
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --output_path) OUT="$2"; shift 2 ;;
@@ -56,7 +57,8 @@ while [[ $# -gt 0 ]]; do
     --max_error) MAXERR="$2"; shift 2 ;;
     --scene) SCENE="$2"; shift 2 ;;
     --allow_untrained_model) UNTRAINED="$2"; shift 2 ;;
-    -h|--help) sed -n '2,31p' "$0"; exit 0 ;;
+    --extraction_options) EXTOPTS="$2"; shift 2 ;;
+    -h|--help) sed -n '2,32p' "$0"; exit 0 ;;
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
 done
@@ -183,9 +185,10 @@ if [[ " $METHODS " == *" hddnet "* ]]; then
     new_database "$HDB"
     label=""; [[ "$UNTRAINED" == 1 ]] && label=" (UNTRAINED)"
     t0=$(now)
+    # shellcheck disable=SC2086  # $EXTOPTS: "--option value ..." pairs, split on purpose
     stage "$LOG" "$HDD" feature_extractor --database_path "$HDB" --image_path "$IMAGES" \
       --image_list_path "$W/image_list.txt" --HDDNetExtraction.model_path "$MODEL" \
-      --HDDNetExtraction.preset "$PRESET" --HDDNetExtraction.max_num_features "$MAXF" \
+      --HDDNetExtraction.preset "$PRESET" $EXTOPTS --HDDNetExtraction.max_num_features "$MAXF" \
       --HDDNetExtraction.num_threads "$THREADS" --HDDNetExtraction.allow_untrained_model "$UNTRAINED"
     t1=$(now)
     if [[ -n "$PAIRS" ]]; then cp "$PAIRS" "$W/pairs.txt"

@@ -22,6 +22,8 @@ void HDDNetExtractionOptions::Check() const {
   HDDNET_CHECK(nms_size >= 1 && nms_size % 2 == 1, "--HDDNetExtraction.nms_size must be odd");
   HDDNET_CHECK(level_quota_exponent >= 0 && level_quota_exponent <= 2,
                "--HDDNetExtraction.level_quota_exponent must be in [0, 2]");
+  HDDNET_CHECK(cross_level_radius >= 0 && cross_level_radius <= 64,
+               "--HDDNetExtraction.cross_level_radius must be in [0, 64] pixels");
   HDDNET_CHECK(border_size >= 0, "--HDDNetExtraction.border_size must be >= 0");
   HDDNET_CHECK(strip_pixels >= 0, "--HDDNetExtraction.strip_pixels must be >= 0 (0: whole levels)");
   HDDNET_CHECK(precision == "auto" || precision == "fp32" || precision == "bf16",
@@ -80,6 +82,8 @@ std::string HDDNetExtractionOptions::FeatureAffectingText() const {
      << ";subpixel_refinement=" << subpixel_refinement;
   // Absent at the release's 1: databases written before the option existed resume.
   if (level_quota_exponent != 1.0) os << ";level_quota_exponent=" << level_quota_exponent;
+  // Absent at 0 (the release), for the same reason.
+  if (cross_level_radius != 0.0) os << ";cross_level_radius=" << cross_level_radius;
   // Resolved, and absent at fp32: databases written before the option existed resume.
   if (ResolvedPrecision() != "fp32") os << ";precision=" << ResolvedPrecision();
   return os.str();

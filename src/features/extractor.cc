@@ -110,7 +110,6 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
 
     std::vector<std::vector<ScorePeak>> peaks(levels.size());
     std::vector<torch::Tensor> inputs(levels.size());
-    std::vector<size_t> counts(levels.size());
     for (size_t l = 0; l < levels.size(); ++l) {
       inputs[l] = ToTensor(levels[l].image).to(device_);
       torch::Tensor score;
@@ -124,20 +123,27 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       // Refined first, so the mask sees the position the keypoint gets.
       if (options_.subpixel_refinement) RefinePeaks(smap, &peaks[l]);
       if (!mask.empty()) FilterMasked(levels[l], mask, &peaks[l]);
-      counts[l] = peaks[l].size();
     }
-    std::vector<std::vector<int>> takes;
+    // Each budget's selection (quotas depend on the budget), as peak indices per level.
+    const double bx = levels[BaseIndex(levels)].sx, by = levels[BaseIndex(levels)].sy;
+    std::vector<std::vector<cv::Point2f>> positions(levels.size());
+    for (size_t l = 0; l < levels.size(); ++l)
+      for (const ScorePeak& p : peaks[l])
+        positions[l].emplace_back(static_cast<float>((p.x + p.dx + 0.5) * levels[l].sx / bx),
+                                  static_cast<float>((p.y + p.dy + 0.5) * levels[l].sy / by));
+    std::vector<std::vector<std::vector<int>>> takes;
     std::vector<int> take_max(levels.size(), 0);
     for (int b : budgets) {
-      takes.push_back(
-          TakePerLevel(counts, PointsPerLevel(b, areas, options_.level_quota_exponent)));
-      for (size_t l = 0; l < levels.size(); ++l) take_max[l] = std::max(take_max[l], takes.back()[l]);
+      takes.push_back(SelectPerLevel(
+          positions, PointsPerLevel(b, areas, options_.level_quota_exponent),
+          options_.cross_level_radius));
+      for (size_t l = 0; l < levels.size(); ++l)
+        if (!takes.back()[l].empty()) take_max[l] = std::max(take_max[l], takes.back()[l].back() + 1);
     }
 
     // Describe the first take_max[l] peaks of each level once; every budget's
-    // selection is a prefix of them (peaks come sorted by score).
-    size_t base = 0;
-    while (!levels[base].is_base) ++base;
+    // selection lies within them (peaks come sorted by score).
+    const size_t base = BaseIndex(levels);
     std::vector<torch::Tensor> level_desc(levels.size());
     torch::Tensor base_dense;
     for (size_t l = 0; l < levels.size(); ++l) {
@@ -181,7 +187,7 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       };
       std::vector<Candidate> all;
       for (size_t l = 0; l < levels.size(); ++l) {
-        for (int i = 0; i < takes[bi][l]; ++i) {
+        for (int i : takes[bi][l]) {
           const auto& p = peaks[l][i];
           FeatureKeypoint kp;
           // Pixel (u, v) of a level covers [u, u+1) x sx original pixels: its centre in
@@ -289,6 +295,12 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
   }
 
   // No keypoints where the original-resolution mask is 0.
+  static size_t BaseIndex(const std::vector<Level>& levels) {
+    size_t base = 0;
+    while (!levels[base].is_base) ++base;
+    return base;
+  }
+
   static void FilterMasked(const Level& level, const cv::Mat& mask, std::vector<ScorePeak>* peaks) {
     std::vector<ScorePeak> kept;
     for (const auto& p : *peaks) {

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <unordered_map>
 #include <opencv2/imgproc.hpp>
 
 #include "util/error.h"
@@ -65,18 +67,74 @@ std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level
   return q;
 }
 
-std::vector<int> TakePerLevel(const std::vector<size_t>& num_candidates,
-                              const std::vector<int>& quotas) {
-  HDDNET_CHECK(num_candidates.size() == quotas.size(), "TakePerLevel: size mismatch");
-  std::vector<int> take(quotas.size(), 0);
-  long cumulative_quota = 0, taken = 0;
-  for (size_t l = 0; l < quotas.size(); ++l) {
+std::vector<std::vector<int>> SelectPerLevel(
+    const std::vector<std::vector<cv::Point2f>>& positions, const std::vector<int>& quotas,
+    double radius) {
+  HDDNET_CHECK(positions.size() == quotas.size(), "SelectPerLevel: size mismatch");
+  HDDNET_CHECK(radius >= 0, "SelectPerLevel: radius must be >= 0, got ", radius);
+  // Kept peaks, hashed into cells of side `radius` with their level: a peak's neighbours
+  // within `radius` lie in its own cell or the 8 around it.
+  struct Kept {
+    cv::Point2f p;
+    size_t level;
+  };
+  std::unordered_map<int64_t, std::vector<Kept>> grid;
+  auto cell = [radius](float v) { return static_cast<int64_t>(std::floor(v / radius)); };
+  auto key = [](int64_t cx, int64_t cy) { return cx * 73856093LL ^ cy * 19349663LL; };
+  // Only other levels' peaks count: a level's own are spaced by NMS already.
+  auto near_kept = [&](const cv::Point2f& p, size_t level) {
+    const int64_t cx = cell(p.x), cy = cell(p.y);
+    const double r2 = radius * radius;
+    for (int64_t dy = -1; dy <= 1; ++dy)
+      for (int64_t dx = -1; dx <= 1; ++dx) {
+        auto it = grid.find(key(cx + dx, cy + dy));
+        if (it == grid.end()) continue;
+        for (const Kept& q : it->second) {
+          const double ex = q.p.x - p.x, ey = q.p.y - p.y;
+          if (q.level != level && ex * ex + ey * ey < r2) return true;
+        }
+      }
+    return false;
+  };
+
+  std::vector<std::vector<int>> keep(positions.size());
+  std::vector<size_t> next(positions.size(), 0);  // each level's first unvisited peak
+  std::vector<std::vector<int>> passed(positions.size());  // passed over, in score order
+  long taken = 0;
+  // Takes level l's next peaks, passing over those near kept ones, until `want` more.
+  auto take = [&](size_t l, long want) {
+    for (long got = 0; next[l] < positions[l].size() && got < want; ++next[l]) {
+      const cv::Point2f& p = positions[l][next[l]];
+      if (radius > 0 && near_kept(p, l)) {
+        passed[l].push_back(static_cast<int>(next[l]));
+        continue;
+      }
+      keep[l].push_back(static_cast<int>(next[l]));
+      if (radius > 0) grid[key(cell(p.x), cell(p.y))].push_back({p, l});
+      ++got;
+      ++taken;
+    }
+  };
+  long cumulative_quota = 0;
+  for (size_t l = 0; l < positions.size(); ++l) {
     cumulative_quota += quotas[l];
-    const long want = std::max(0L, cumulative_quota - taken);
-    take[l] = static_cast<int>(std::min<long>(want, static_cast<long>(num_candidates[l])));
-    taken += take[l];
+    take(l, std::max(0L, cumulative_quota - taken));
   }
-  return take;
+  // Passed-over peaks would otherwise lose budget where the coarse levels run out: what
+  // is still missing goes back to the levels, finest first. (With radius 0 it stays
+  // missing, as in the release.)
+  if (radius > 0)
+    for (size_t l = 0; l < positions.size() && taken < cumulative_quota; ++l)
+      take(l, cumulative_quota - taken);
+  // Copies rather than fewer keypoints: where distinct peaks run out (large budgets,
+  // small images), passed-over peaks fill the rest, finest level and strongest first.
+  for (size_t l = 0; l < positions.size() && taken < cumulative_quota; ++l) {
+    const size_t n = std::min(passed[l].size(), static_cast<size_t>(cumulative_quota - taken));
+    keep[l].insert(keep[l].end(), passed[l].begin(), passed[l].begin() + n);
+    std::sort(keep[l].begin(), keep[l].end());
+    taken += static_cast<long>(n);
+  }
+  return keep;
 }
 
 }  // namespace hddnet

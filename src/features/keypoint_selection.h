@@ -33,10 +33,20 @@ void RefinePeaks(const cv::Mat& score, std::vector<ScorePeak>* peaks);
 std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas,
                                 double exponent = 1.0);
 
-// Given each level's candidates (sorted by decreasing score) and quotas, returns how
-// many candidates each level keeps: level l may take its quota plus whatever earlier
-// levels could not fill (their deficit carries forward).
-std::vector<int> TakePerLevel(const std::vector<size_t>& num_candidates,
-                              const std::vector<int>& quotas);
+// Which peaks each level keeps: levels in order (finest first), each taking its peaks in
+// score order until it holds its quota plus what earlier levels could not fill (the
+// deficit carries forward; what the last level cannot fill stays unfilled, as in the
+// release). With radius > 0, a peak within `radius` of a peak kept on another level is
+// passed over and the next one taken; what the levels leave unfilled goes back to them,
+// finest first, and only where distinct peaks run out are passed-over ones taken, so
+// the keypoint count is the release's: the pyramid finds
+// one corner on several levels, and each copy spends budget on a place already held (an
+// SfM track can use only one of them per image, and their similar descriptors defeat the
+// ratio test). positions[l]: level l's peaks, sorted by score, in one coordinate frame
+// for all levels. Returns each level's kept indices, increasing (with radius 0, a prefix
+// of each level's peaks).
+std::vector<std::vector<int>> SelectPerLevel(
+    const std::vector<std::vector<cv::Point2f>>& positions, const std::vector<int>& quotas,
+    double radius);
 
 }  // namespace hddnet

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <map>
 #include <set>
@@ -257,7 +259,10 @@ TEST(Extractor, ExtractBudgetsEqualsOneExtractionPerBudget) {
     blobs.push_back({20.0 + (i % 8) * 35.0 + (i % 3), 20.0 + (i / 8) * 40.0, 1.5 + (i % 5)});
   const cv::Mat img = BlobImage(320, 240, blobs);
   const std::vector<int> budgets = {5, 17, 60};
+  for (double radius : {0.0, 3.0}) {
+  SCOPED_TRACE(radius);
   auto o = TestOptions();
+  o.cross_level_radius = radius;
   std::vector<FeatureKeypoints> kb;
   std::vector<FeatureDescriptors> db;
   FeatureExtractor::Create(o)->ExtractBudgets(img, cv::Mat(), budgets, &kb, &db);
@@ -281,6 +286,45 @@ TEST(Extractor, ExtractBudgetsEqualsOneExtractionPerBudget) {
       if (k[i].x != kb.back()[i].x || k[i].y != kb.back()[i].y) quotas_matter = true;
   }
   EXPECT_TRUE(quotas_matter);
+  }
+}
+
+// Pairs of keypoints on different levels closer than `radius` input pixels.
+int CrossLevelPairsWithin(const FeatureKeypoints& kps, double radius) {
+  int n = 0;
+  for (size_t i = 0; i < kps.size(); ++i)
+    for (size_t j = i + 1; j < kps.size(); ++j)
+      if (kps[i].level != kps[j].level &&
+          std::hypot(kps[i].x - kps[j].x, kps[i].y - kps[j].y) < radius)
+        ++n;
+  return n;
+}
+
+// The pyramid finds blobs on several levels; cross_level_radius spends those copies'
+// budget on other places, and the budget is still filled.
+TEST(Extractor, CrossLevelRadiusSkipsCopiesOfKeptKeypoints) {
+  cv::Mat img(240, 320, CV_32FC1);
+  cv::RNG rng(11);
+  rng.fill(img, cv::RNG::UNIFORM, 0.0, 1.0);
+  cv::GaussianBlur(img, img, cv::Size(0, 0), 2.0);
+  auto o = TestOptions();
+  o.max_num_features = 40;  // candidates to spare on every level
+  FeatureKeypoints all, spread;
+  FeatureDescriptors d_all, d_spread;
+  FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &all, &d_all);
+  o.cross_level_radius = 4.0;
+  FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &spread, &d_spread);
+  EXPECT_GT(CrossLevelPairsWithin(all, 4.0), 0);  // copies exist without the radius
+  EXPECT_EQ(CrossLevelPairsWithin(spread, 4.0), 0);
+  // As many keypoints (the quotas' floors leave the same few unused either way).
+  EXPECT_EQ(spread.size(), all.size());
+  EXPECT_GE(static_cast<int>(spread.size()), o.max_num_features - 4);
+  ASSERT_EQ(d_spread.rows(), static_cast<Eigen::Index>(spread.size()));
+  // The finest level loses nothing: it is visited first (and refilled last).
+  auto count = [](const FeatureKeypoints& k, int level) {
+    return std::count_if(k.begin(), k.end(), [&](const FeatureKeypoint& p) { return p.level == level; });
+  };
+  EXPECT_GE(count(spread, 0), count(all, 0));
 }
 
 TEST(Extractor, PaperVariantGives256d) {

@@ -4,6 +4,8 @@
 
 #include <cmath>
 
+#include "util/error.h"
+
 namespace hddnet {
 namespace {
 
@@ -120,12 +122,82 @@ TEST(PointsPerLevel, ExponentShiftsTheBudgetToCoarseLevels) {
   EXPECT_EQ(PointsPerLevel(10, {0.0, 1.0}, 0.0), (std::vector<int>{0, 10}));  // empty level
 }
 
-TEST(TakePerLevel, DeficitCarriesForward) {
+// Peaks far apart: n points spaced 100 px along row y.
+std::vector<cv::Point2f> Row(int n, float y) {
+  std::vector<cv::Point2f> p;
+  for (int i = 0; i < n; ++i) p.emplace_back(100.f * i, y);
+  return p;
+}
+
+std::vector<size_t> Sizes(const std::vector<std::vector<int>>& keep) {
+  std::vector<size_t> n;
+  for (const auto& k : keep) n.push_back(k.size());
+  return n;
+}
+
+TEST(SelectPerLevel, DeficitCarriesForward) {
   // Level 0 has only 3 candidates of its 10: the 7 missing go to level 1, whose 20
   // candidates cover 5 + 7; level 2 gets its own 2.
-  EXPECT_EQ(TakePerLevel({3, 20, 10}, {10, 5, 2}), (std::vector<int>{3, 12, 2}));
+  const auto keep = SelectPerLevel({Row(3, 0), Row(20, 1000), Row(10, 2000)}, {10, 5, 2}, 0);
+  EXPECT_EQ(Sizes(keep), (std::vector<size_t>{3, 12, 2}));
+  EXPECT_EQ(keep[2], (std::vector<int>{0, 1}));  // the strongest first
   // Nothing is invented where candidates run out.
-  EXPECT_EQ(TakePerLevel({0, 1, 0}, {4, 4, 4}), (std::vector<int>{0, 1, 0}));
+  EXPECT_EQ(Sizes(SelectPerLevel({{}, Row(1, 0), {}}, {4, 4, 4}, 0)),
+            (std::vector<size_t>{0, 1, 0}));
+}
+
+TEST(SelectPerLevel, SkipsPeaksNearOnesKeptOnFinerLevels) {
+  const std::vector<cv::Point2f> fine = {{10, 10}, {50, 10}};
+  // Coarse: a copy of the first fine peak 1.5 px off, one exactly 2 px from the second
+  // (not within radius 2), and two far away.
+  const std::vector<cv::Point2f> coarse = {{11.5f, 10}, {52, 10}, {200, 200}, {300, 300}};
+  EXPECT_EQ(SelectPerLevel({fine, coarse}, {2, 2}, 0)[1], (std::vector<int>{0, 1}));
+  const auto keep = SelectPerLevel({fine, coarse}, {2, 2}, 2.0);
+  EXPECT_EQ(keep[0], (std::vector<int>{0, 1}));
+  EXPECT_EQ(keep[1], (std::vector<int>{1, 2}));  // the copy passed over, the next taken
+  // With a larger radius both near peaks go, and the level's budget is still met.
+  EXPECT_EQ(SelectPerLevel({fine, coarse}, {2, 2}, 3.0)[1], (std::vector<int>{2, 3}));
+  // A passed-over peak's share carries on when the level runs out of peaks.
+  const auto short_level = SelectPerLevel({fine, {{10, 11}}, Row(3, 500)}, {2, 1, 1}, 2.0);
+  EXPECT_EQ(Sizes(short_level), (std::vector<size_t>{2, 0, 2}));
+}
+
+TEST(SelectPerLevel, WhatTheLastLevelCannotFillGoesBackToTheLevels) {
+  // The coarse level's two peaks are copies of the fine level's first two: its quota
+  // returns to the fine level, which has peaks to spare.
+  const std::vector<std::vector<cv::Point2f>> levels = {Row(5, 0), {{0, 1}, {100, 1}}};
+  const auto keep = SelectPerLevel(levels, {2, 2}, 2.0);
+  EXPECT_EQ(keep[0], (std::vector<int>{0, 1, 2, 3}));
+  EXPECT_TRUE(keep[1].empty());
+  // Without the radius the release's selection: nothing to pass over.
+  EXPECT_EQ(SelectPerLevel(levels, {2, 2}, 0)[1], (std::vector<int>{0, 1}));
+  // Where distinct peaks run out, copies fill the rest: as many keypoints as without
+  // the radius, the strongest copy first.
+  const auto few = SelectPerLevel({Row(3, 0), {{0, 1}, {100, 1}}}, {2, 2}, 2.0);
+  EXPECT_EQ(few[0], (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(few[1], (std::vector<int>{0}));
+  EXPECT_EQ(Sizes(SelectPerLevel({Row(3, 0), {{0, 1}, {100, 1}}}, {2, 2}, 0)),
+            (std::vector<size_t>{2, 2}));
+  // A refilled peak still keeps its distance from other levels' kept peaks.
+  const auto spaced = SelectPerLevel({{{0, 0}, {300, 0}, {400, 0}}, {{0, 1}, {301, 1}, {500, 0}}},
+                                     {1, 3}, 2.0);
+  EXPECT_EQ(spaced[0], (std::vector<int>{0, 2}));  // (300, 0) is held by level 1's (301, 1)
+  EXPECT_EQ(spaced[1], (std::vector<int>{1, 2}));
+}
+
+TEST(SelectPerLevel, PeaksOfOneLevelDoNotSuppressEachOther) {
+  // Within a level, NMS has spaced the peaks already; the radius is across levels only.
+  const std::vector<cv::Point2f> level = {{0, 0}, {1, 0}, {0, 1}};
+  EXPECT_EQ(SelectPerLevel({level}, {3}, 5.0)[0], (std::vector<int>{0, 1, 2}));
+  // Across levels, the radius reaches over cell borders in every direction.
+  for (const cv::Point2f& d : {cv::Point2f(-4.9f, 0), cv::Point2f(0, 4.9f),
+                               cv::Point2f(3.4f, -3.4f), cv::Point2f(-3.4f, -3.4f)}) {
+    const cv::Point2f p(20.1f, 19.9f);
+    EXPECT_EQ(SelectPerLevel({{p}, {p + d, {500, 500}}}, {1, 1}, 5.0)[1], (std::vector<int>{1}))
+        << d;
+  }
+  EXPECT_THROW(SelectPerLevel({{}}, {1, 1}, 1.0), Error);
+  EXPECT_THROW(SelectPerLevel({{}}, {1}, -1.0), Error);
 }
 
 }  // namespace
