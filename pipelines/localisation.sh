@@ -272,7 +272,7 @@ fi
 {
   echo "# Visual localisation: results"
   echo
-  echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL, preset $PRESET; $MAXF keypoints; $THREADS threads; RANSAC threshold $MAXERR px"
+  echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL, preset $PRESET${EXTOPTS:+, extraction options \"$EXTOPTS\"}; $MAXF keypoints; $THREADS threads; RANSAC threshold $MAXERR px"
   echo
   echo "| scene | method | localiser | queries | localised | % within (0.5, 2°) / (1, 5°) / (5, 10°) | % within scaled (0.5 %, 2°) / (1 %, 5°) / (5 %, 10°) | median position error | median rotation error (°) | reference points | extraction (s) | matching (s) | triangulation (s) | localisation (s) | per query (ms) | status |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
