@@ -111,8 +111,8 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
       "each pyramid level's share of the keypoints grows with its area^exponent "
       "(1: the release, half on the finest level; 0: equal shares)");
   Add("HDDNetExtraction.cross_level_radius", &e->cross_level_radius,
-      "skip a keypoint within this many pixels (of the network input) of one kept on a "
-      "finer pyramid level, and take the level's next (0: keep all, the release)");
+      "skip a keypoint within this many pixels (of the network input) of one kept on "
+      "another pyramid level, and take the level's next (0: keep all, the release)");
   Add("HDDNetExtraction.border_size", &e->border_size, "border without keypoints (px)");
   Add("HDDNetExtraction.strip_pixels", &e->strip_pixels,
       "the descriptor runs on strips of about this many pixels: less bounds memory, "

@@ -116,7 +116,7 @@ int RunHomography(int argc, char** argv) {
        "HDD-Net keypoints per level grow with level area^exponent (1: the release)")
       ("cross_level_radius",
        po::value(&hx.cross_level_radius)->default_value(hx.cross_level_radius),
-       "HDD-Net: skip keypoints within this many input pixels of one on a finer level")
+       "HDD-Net: skip keypoints within this many input pixels of one on another level")
       ("colmap", po::value(&colmap_options.colmap_executable)->default_value("colmap"),
        "COLMAP executable")
       ("root_sift", po::value(&opencv_options.root_sift)->default_value(false),

@@ -294,13 +294,13 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     return levels;
   }
 
-  // No keypoints where the original-resolution mask is 0.
   static size_t BaseIndex(const std::vector<Level>& levels) {
     size_t base = 0;
     while (!levels[base].is_base) ++base;
     return base;
   }
 
+  // No keypoints where the original-resolution mask is 0.
   static void FilterMasked(const Level& level, const cv::Mat& mask, std::vector<ScorePeak>* peaks) {
     std::vector<ScorePeak> kept;
     for (const auto& p : *peaks) {

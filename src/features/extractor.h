@@ -62,11 +62,11 @@ struct HDDNetExtractionOptions {
   // in between favours coarser (larger-scale) keypoints less strongly. Measured on
   // Oxford-affine and ETH (models/README.md, "Keypoints per level").
   double level_quota_exponent = 1.0;
-  // A keypoint within this many pixels of the network input (the possibly downscaled
-  // image) of a stronger-ranked keypoint on a finer level is skipped and the level's
-  // next peak taken (SelectPerLevel): the pyramid finds one corner on several levels.
-  // 0 keeps every level's peaks (the release). Measured on Oxford-affine and ETH
-  // (models/README.md, "Keypoints across levels").
+  // A peak within this many pixels of the network input (the possibly downscaled image)
+  // of a keypoint kept on another level is skipped and the level's next taken, copies
+  // only where distinct peaks run out (SelectPerLevel): the pyramid finds one corner on
+  // several levels. 0 keeps every level's peaks (the release). Measured on Oxford-affine
+  // and ETH (models/README.md, "Keypoints across levels").
   double cross_level_radius = 0.0;
   int border_size = 15;  // pixels of each level's border without keypoints
   // Refuse models with random weights unless this is set (tests, smoke runs).

@@ -36,15 +36,16 @@ std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level
 // Which peaks each level keeps: levels in order (finest first), each taking its peaks in
 // score order until it holds its quota plus what earlier levels could not fill (the
 // deficit carries forward; what the last level cannot fill stays unfilled, as in the
-// release). With radius > 0, a peak within `radius` of a peak kept on another level is
-// passed over and the next one taken; what the levels leave unfilled goes back to them,
-// finest first, and only where distinct peaks run out are passed-over ones taken, so
-// the keypoint count is the release's: the pyramid finds
-// one corner on several levels, and each copy spends budget on a place already held (an
-// SfM track can use only one of them per image, and their similar descriptors defeat the
-// ratio test). positions[l]: level l's peaks, sorted by score, in one coordinate frame
-// for all levels. Returns each level's kept indices, increasing (with radius 0, a prefix
-// of each level's peaks).
+// release). positions[l]: level l's peaks, sorted by score, in one coordinate frame for
+// all levels. Returns each level's kept indices, increasing (with radius 0, a prefix of
+// each level's peaks).
+//
+// With radius > 0, a peak within `radius` of one kept on another level is passed over and
+// the level's next taken: the pyramid finds one corner on several levels, and each copy
+// spends budget on a place already held (an SfM track can use only one of them per image,
+// and their similar descriptors defeat the ratio test). What the levels then leave
+// unfilled goes back to them, finest first, and only where distinct peaks run out are
+// passed-over ones taken, so the keypoint count is the release's.
 std::vector<std::vector<int>> SelectPerLevel(
     const std::vector<std::vector<cv::Point2f>>& positions, const std::vector<int>& quotas,
     double radius);
