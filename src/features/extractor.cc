@@ -26,6 +26,12 @@ struct Level {
   bool is_base = false;   // the (possibly downscaled) input image itself
 };
 
+// A level peak's centre in original-image pixels, COLMAP's convention: pixel (u, v) of a
+// level covers [u, u+1) x sx original pixels, so its centre is (u + 0.5) * sx.
+cv::Point2d OriginalPosition(const Level& level, const ScorePeak& p) {
+  return {(p.x + p.dx + 0.5) * level.sx, (p.y + p.dy + 0.5) * level.sy};
+}
+
 torch::Tensor ToTensor(const cv::Mat& m) {
   return torch::from_blob(const_cast<float*>(m.ptr<float>()), {1, 1, m.rows, m.cols},
                           torch::kFloat32)
@@ -125,12 +131,15 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       if (!mask.empty()) FilterMasked(levels[l], mask, &peaks[l]);
     }
     // Each budget's selection (quotas depend on the budget), as peak indices per level.
-    const double bx = levels[BaseIndex(levels)].sx, by = levels[BaseIndex(levels)].sy;
+    // Positions in the base level's pixels (the network input's), where the radius is set.
+    const size_t base = BaseIndex(levels);
     std::vector<std::vector<cv::Point2f>> positions(levels.size());
     for (size_t l = 0; l < levels.size(); ++l)
-      for (const ScorePeak& p : peaks[l])
-        positions[l].emplace_back(static_cast<float>((p.x + p.dx + 0.5) * levels[l].sx / bx),
-                                  static_cast<float>((p.y + p.dy + 0.5) * levels[l].sy / by));
+      for (const ScorePeak& p : peaks[l]) {
+        const cv::Point2d o = OriginalPosition(levels[l], p);
+        positions[l].emplace_back(static_cast<float>(o.x / levels[base].sx),
+                                  static_cast<float>(o.y / levels[base].sy));
+      }
     std::vector<std::vector<std::vector<int>>> takes;
     std::vector<int> take_max(levels.size(), 0);
     for (int b : budgets) {
@@ -143,7 +152,6 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
 
     // Describe the first take_max[l] peaks of each level once; every budget's
     // selection lies within them (peaks come sorted by score).
-    const size_t base = BaseIndex(levels);
     std::vector<torch::Tensor> level_desc(levels.size());
     torch::Tensor base_dense;
     for (size_t l = 0; l < levels.size(); ++l) {
@@ -190,10 +198,9 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
         for (int i : takes[bi][l]) {
           const auto& p = peaks[l][i];
           FeatureKeypoint kp;
-          // Pixel (u, v) of a level covers [u, u+1) x sx original pixels: its centre in
-          // COLMAP's convention is (u + 0.5) * sx.
-          kp.x = static_cast<float>((p.x + p.dx + 0.5) * levels[l].sx);
-          kp.y = static_cast<float>((p.y + p.dy + 0.5) * levels[l].sy);
+          const cv::Point2d o = OriginalPosition(levels[l], p);
+          kp.x = static_cast<float>(o.x);
+          kp.y = static_cast<float>(o.y);
           kp.scale = static_cast<float>(std::sqrt(levels[l].sx * levels[l].sy));
           kp.score = p.score;
           kp.level = static_cast<int>(l);
@@ -304,8 +311,9 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
   static void FilterMasked(const Level& level, const cv::Mat& mask, std::vector<ScorePeak>* peaks) {
     std::vector<ScorePeak> kept;
     for (const auto& p : *peaks) {
-      const int x = std::min(mask.cols - 1, static_cast<int>((p.x + p.dx + 0.5) * level.sx));
-      const int y = std::min(mask.rows - 1, static_cast<int>((p.y + p.dy + 0.5) * level.sy));
+      const cv::Point2d o = OriginalPosition(level, p);
+      const int x = std::min(mask.cols - 1, static_cast<int>(o.x));
+      const int y = std::min(mask.rows - 1, static_cast<int>(o.y));
       if (mask.at<uint8_t>(y, x) != 0) kept.push_back(p);
     }
     peaks->swap(kept);
