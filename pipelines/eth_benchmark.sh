@@ -59,6 +59,7 @@ field() { grep -m1 "^$2:" "$1" | sed "s/^$2: *//; s/px\$//; s/ .*//"; }
 
 ROWS=""; JSON_ENTRIES=""; PICS=""
 for scene in $SCENES; do
+  [[ -d "$scene" ]] || { echo "ERROR: scene folder '$scene' not found" >&2; exit 2; }
   scene="$(cd "$scene" && pwd)"; sname="$(basename "$scene")"
   imgs="$scene/images"; [[ -d "$imgs" ]] || imgs="$scene"
   gt=""

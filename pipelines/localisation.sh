@@ -28,8 +28,9 @@
 # sift = the workshop's path (colmap feature_extractor, matches_importer, point_triangulator,
 # image_registrator with --Mapper.ba_refine_* 0); sift_native = SIFT's database and model
 # localised by the native localizer (the same inputs as image_registrator: the time per
-# query compares the two). Writes OUT/results.md, OUT/results.json and
-# OUT/<scene>/<method>/ (database, models, poses, logs).
+# query compares the two). Writes OUT/<scene>/results.md, OUT/<scene>/results.json and
+# OUT/<scene>/<method>/ (database, models, poses, logs); <scene>: --scene, else the
+# --image_path folder's name.
 set -euo pipefail
 
 OUT=""; IMAGES=""; REF=""; INTR=""; QUERIES=""; PAIRS=""; TEMPLATE=""; GT=""; GTCAMS=""
@@ -58,7 +59,7 @@ while [[ $# -gt 0 ]]; do
     --scene) SCENE="$2"; shift 2 ;;
     --allow_untrained_model) UNTRAINED="$2"; shift 2 ;;
     --extraction_options) EXTOPTS="$2"; shift 2 ;;
-    -h|--help) sed -n '2,32p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,33p' "$0"; exit 0 ;;
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
 done

@@ -19,7 +19,7 @@ endfunction()
 
 # HDDNET_TEST_MODULES (a list) restricts the test folders built, for quick local loops.
 set(HDDNET_TEST_MODULES "" CACHE STRING "Test folders to build (empty = all)")
-foreach(module util image database nets features synth controllers matching evaluation pairing geometry sfm localization visualization interop training colmap_plugin package)
+foreach(module util image database nets features synth controllers matching evaluation pairing geometry sfm localization visualization interop training colmap_plugin pipelines package)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     if(NOT HDDNET_TEST_MODULES OR module IN_LIST HDDNET_TEST_MODULES)
       add_subdirectory(${module})

@@ -1,0 +1,7 @@
+# The pipeline drivers end to end (pipelines/*.sh) on small synthetic scenes with the
+# shipped model, SIFT beside it: every stage runs, and the reports say what happened.
+add_test(NAME Pipelines.EthBenchmarkAndLocalisationRunEndToEnd
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/pipelines_test.sh ${CMAKE_BINARY_DIR}
+                 ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test_tmp/pipelines "${COLMAP_EXECUTABLE}")
+set_tests_properties(Pipelines.EthBenchmarkAndLocalisationRunEndToEnd PROPERTIES
+                     TIMEOUT ${HDDNET_TEST_TIMEOUT} SKIP_RETURN_CODE 77)

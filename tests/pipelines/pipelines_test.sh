@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Runs pipelines/eth_benchmark.sh and pipelines/localisation.sh on synthetic scenes
+# (hddnet_colmap generate_scene: exact cameras) with the shipped model and COLMAP SIFT,
+# and checks their reports: every stage ok, every image registered, every query localised,
+# poses close to the truth. Also: bad options and missing scenes fail with a message.
+#   pipelines_test.sh <build dir> <source dir> <scratch dir> <colmap executable>
+set -euo pipefail
+BUILD="$1"; SRC="$2"; TMP="$3"; COLMAP="$4"
+if [[ -z "$COLMAP" || ! -x "$COLMAP" ]]; then echo "colmap not found: skipped"; exit 77; fi
+export HDDNET_COLMAP_EXECUTABLE="$COLMAP"
+HDD="$BUILD/colmap_plugin/hddnet_colmap"
+rm -rf "$TMP"; mkdir -p "$TMP"
+fail() { echo "FAILED: $*" >&2; exit 1; }
+
+# A report's table row for one method: its cells, '|'-separated (first cell empty).
+row() { grep "^| $2 | $3 |" "$1" || fail "no row '$2 | $3' in $1"; }
+cell() { echo "$1" | awk -F'|' -v i="$2" '{gsub(/ /, "", $(i + 1)); print $(i + 1)}'; }
+
+# ETH protocol: 8 views, SIFT cut to the same budget beside HDD-Net.
+"$HDD" generate_scene --output_path "$TMP/scene" --num_images 8 > /dev/null
+bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/eth" --scenes "$TMP/scene" \
+  --methods "sift_cut hddnet" --build_path "$BUILD" --max_num_features 1024 \
+  --max_image_size 640 --num_threads 1 > "$TMP/eth.log" 2>&1 || { cat "$TMP/eth.log"; fail "eth_benchmark.sh"; }
+for m in sift_cut hddnet; do
+  r=$(row "$TMP/eth/results.md" scene "$m")
+  [[ "$(cell "$r" 18)" == ok ]] || fail "eth $m: status '$(cell "$r" 18)'"
+  [[ "$(cell "$r" 4)" == 8 ]] || fail "eth $m: registered $(cell "$r" 4) of 8 images"
+  (( $(cell "$r" 5) >= 300 )) || fail "eth $m: only $(cell "$r" 5) points"
+  # Median position error, % of the scene: a wrong model or alignment is far above 1.
+  awk -v e="$(cell "$r" 12)" 'BEGIN { exit !(e + 0 < 1) }' || fail "eth $m: position error $(cell "$r" 12) %"
+done
+grep -q '"method": "hddnet", "status": "ok"' "$TMP/eth/results.json" || fail "results.json lacks the hddnet run"
+[[ -s "$TMP/eth/scene/hddnet/pictures/matches_most.png" ]] || fail "no match picture"
+
+# Localisation: 12 views, every 3rd a query, the truth as a Middlebury-style parameter file
+# (count, then NAME K(9) R(9) t(3)), converted from generate_scene's cameras.txt.
+"$HDD" generate_scene --output_path "$TMP/ring" --num_images 12 --seed 3 > /dev/null
+awk '!/^#/ { n++; l[n] = $0 } END { print n; for (i = 1; i <= n; i++) { split(l[i], a, " ");
+       printf "%s %s 0 %s 0 %s %s 0 0 1", a[1], a[2], a[4], a[3], a[5];
+       for (j = 6; j <= 17; j++) printf " %s", a[j]; printf "\n" } }' \
+  "$TMP/ring/cameras.txt" > "$TMP/ring/par.txt"
+bash "$SRC/pipelines/localisation.sh" --output_path "$TMP/loc" --image_path "$TMP/ring/images" \
+  --ground_truth_cameras "$TMP/ring/par.txt" --max_num_features 1024 --num_threads 1 \
+  --build_path "$BUILD" --scene ring > "$TMP/loc.log" 2>&1 || { cat "$TMP/loc.log"; fail "localisation.sh"; }
+for m in "hddnet | native" "sift | image_registrator"; do
+  r=$(row "$TMP/loc/ring/results.md" ring "$m")
+  [[ "$(cell "$r" 16)" == ok ]] || fail "localisation $m: status '$(cell "$r" 16)'"
+  [[ "$(cell "$r" 4)" == 4 && "$(cell "$r" 5)" == 4 ]] || fail "localisation $m: $(cell "$r" 5) of $(cell "$r" 4) queries"
+  # All within (1 %, 5 deg) of the scene's scale.
+  [[ "$(cell "$r" 7 | cut -d/ -f2)" == 100.0 ]] || fail "localisation $m: scaled recall $(cell "$r" 7)"
+done
+
+# Bad input: a clear message and a non-zero exit, nothing half-written reported as done.
+if bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/bad" --scenes "$TMP/no-such-scene" \
+     --build_path "$BUILD" > "$TMP/bad.log" 2>&1; then fail "a missing scene was accepted"; fi
+grep -q "no-such-scene" "$TMP/bad.log" || { cat "$TMP/bad.log"; fail "the error does not name the scene"; }
+if bash "$SRC/pipelines/localisation.sh" --output_path "$TMP/bad2" --no_such_option 1 > "$TMP/bad2.log" 2>&1; then
+  fail "an unknown option was accepted"; fi
+grep -q "unknown option --no_such_option" "$TMP/bad2.log" || { cat "$TMP/bad2.log"; fail "unknown option not named"; }
+echo "pipelines: ok"
