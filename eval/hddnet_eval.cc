@@ -88,7 +88,7 @@ int RunHomography(int argc, char** argv) {
       ("num_images", po::value(&options.dataset.num_images)->default_value(6),
        "images per sequence")
       ("preset", po::value(&preset)->default_value(preset),
-       "HDD-Net extraction preset (default, release, fast); the scheme options below "
+       "HDD-Net extraction preset (default, release, fast, sfm); the scheme options below "
        "override it")
       ("model_path", po::value(&hx.model_path)->default_value(""),
        "HDD-Net model file (empty = the default model)")

@@ -9,7 +9,7 @@
 #       [--build_path build] [--max_num_features 2048] [--max_image_size 1600]
 #       [--model_path models/hddnet_default.hddnet] [--num_threads N]
 #       [--allow_untrained_model 0|1]   (smoke runs only: the row is labelled UNTRAINED)
-#       [--preset default|release|fast]  (HDD-Net extraction preset, README)
+#       [--preset default|release|fast|sfm]  (HDD-Net extraction preset, README)
 #       [--matching_options "--HDDNetMatching.max_ratio 1 ..."]  (HDD-Net matcher options)
 #       [--extraction_options "--HDDNetExtraction.nms_size 9 ..."]  (HDD-Net extractor options)
 #
@@ -18,7 +18,8 @@
 # OUT/results.json and per scene and method OUT/<scene>/<method>/ (database, models, logs).
 # Methods: sift = COLMAP 3.8 CPU SIFT with its defaults except max_num_features (and GPU off);
 # sift_cut = the same, cut to its top max_num_features by scale (hddnet_colmap feature_cutter);
-# hddnet = hddnet_colmap feature_extractor + exhaustive_matcher (COLMAP's verifier).
+# hddnet = hddnet_colmap feature_extractor + exhaustive_matcher (COLMAP's verifier);
+# hddnet-<preset> (e.g. hddnet-sfm) = the same with that extraction preset instead of --preset.
 # Both use the same camera handling (COLMAP's ImageReader defaults), mapper and analysis.
 set -euo pipefail
 
@@ -38,7 +39,7 @@ while [[ $# -gt 0 ]]; do
     --preset) PRESET="$2"; shift 2 ;;
     --matching_options) MATCHOPTS="$2"; shift 2 ;;
     --extraction_options) EXTOPTS="$2"; shift 2 ;;
-    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
 done
@@ -71,8 +72,10 @@ for scene in $SCENES; do
     (cd "$imgs" && find . -maxdepth 1 -type f \( -iname '*.jpg' -o -iname '*.jpeg' -o -iname '*.png' -o -iname '*.ppm' -o -iname '*.pgm' -o -iname '*.tif' -o -iname '*.bmp' \) | sed 's|^\./||' | sort) > "$w/image_list.txt"
     nimg=$(wc -l < "$w/image_list.txt")
     status="ok"; t_ext=""; t_match=""; t_ver=""; t_map=""
+    kind="$method"; mpreset="$PRESET"  # hddnet-<preset>: HDD-Net with that preset
+    if [[ "$method" == hddnet-* ]]; then kind=hddnet; mpreset="${method#hddnet-}"; fi
     echo "== $sname / $method ($nimg images)"
-    if [[ "$method" == "hddnet" && ! -f "$MODEL" ]]; then
+    if [[ "$kind" == "hddnet" && ! -f "$MODEL" ]]; then
       status="skipped: no trained model at $MODEL"
       echo "   $status"
     else
@@ -89,13 +92,13 @@ for scene in $SCENES; do
         [[ "$status" == ok ]] && { stage "$log" "$COLMAP" exhaustive_matcher --database_path "$db" \
           --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" || status="failed: matching"; }
         t2=$(now); t_match=$(elapsed "$t1" "$t2"); t_ver="(in matching)"
-      elif [[ "$method" == "hddnet" ]]; then
+      elif [[ "$kind" == "hddnet" ]]; then
         # shellcheck disable=SC2086  # $EXTOPTS: "--option value ..." pairs, split on purpose
         stage "$log" "$HDD" feature_extractor --database_path "$db" --image_path "$imgs" \
           --image_list_path "$w/image_list.txt" --HDDNetExtraction.model_path "$MODEL" \
           --HDDNetExtraction.max_num_features "$MAXF" --HDDNetExtraction.max_image_size "$MAXSIZE" \
           --HDDNetExtraction.num_threads "$THREADS" --HDDNetExtraction.allow_untrained_model "$UNTRAINED" \
-          --HDDNetExtraction.preset "$PRESET" $EXTOPTS \
+          --HDDNetExtraction.preset "$mpreset" $EXTOPTS \
           || status="failed: extraction"
         t1=$(now); t_ext=$(elapsed "$t0" "$t1")
         # Word-split on purpose: "--option value ..." pairs.
@@ -161,7 +164,7 @@ for scene in $SCENES; do
       fi
       PICS+=$'\n'
     fi
-    label="$method"; [[ "$method" == hddnet && "$UNTRAINED" == 1 ]] && label="hddnet (UNTRAINED model: smoke run)"
+    label="$method"; [[ "$kind" == hddnet && "$UNTRAINED" == 1 ]] && label="$method (UNTRAINED model: smoke run)"
     ROWS+="| $sname | $label | $nimg | ${reg:--} | ${pts:--} | ${obs:--} | ${tl:--} | ${opi:--} | ${rep:--} | ${ipairs:--} | ${imatches:--} | ${perr:--} | ${rerr:--} | ${t_ext:--} | ${t_match:--} | ${t_ver:--} | ${t_map:--} | $status |"$'\n'
     model_json="null"; [[ -f "$w/model.json" ]] && model_json=$(cat "$w/model.json")
     entry="{\"scene\": \"$sname\", \"method\": \"$method\", \"status\": \"$status\", \"images\": $nimg,"

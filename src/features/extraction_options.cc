@@ -42,7 +42,7 @@ std::string HDDNetExtractionOptions::ResolvedPrecision() const {
 }
 
 std::vector<std::string> HDDNetExtractionOptions::PresetNames() {
-  return {"default", "release", "fast"};
+  return {"default", "release", "fast", "sfm"};
 }
 
 void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
@@ -54,6 +54,7 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
   single_scale = d.single_scale;
   describe_each_level = d.describe_each_level;
   precision = d.precision;
+  cross_level_radius = d.cross_level_radius;
   if (name == "default") return;
   if (name == "release") {
     num_levels_up = 1;
@@ -64,6 +65,12 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
     // on the full image instead cost viewpoint and blur accuracy for about the same time
     // (README, presets).
     max_image_size = 896;
+  } else if (name == "sfm") {
+    // One keypoint per place across the pyramid: more distinct places for the same
+    // budget, so more SfM points at a lower reprojection error on ETH, for a lower
+    // Oxford-affine MMA (copies are easy correct matches there): models/README.md,
+    // "Keypoints across levels".
+    cross_level_radius = 2;
   } else {
     std::string known;
     for (const auto& n : PresetNames()) known += (known.empty() ? "" : ", ") + n;

@@ -72,11 +72,12 @@ struct HDDNetExtractionOptions {
   // Refuse models with random weights unless this is set (tests, smoke runs).
   bool allow_untrained_model = false;
 
-  // Named schemes, applied over the network resolution, pyramid, description and
-  // precision options:
+  // Named schemes, applied over the network resolution, pyramid, description,
+  // precision and cross-level options:
   //   "default": the defaults above;
   //   "release": the authors' extraction (1 level up, descriptor on each level, fp32);
-  //   "fast":    the default on images downscaled to 896 px (max_image_size 896).
+  //   "fast":    the default on images downscaled to 896 px (max_image_size 896);
+  //   "sfm":     the default with cross_level_radius 2 (for reconstruction).
   // Other options keep their values. Throws Error naming the known presets.
   void ApplyPreset(const std::string& name);
   static std::vector<std::string> PresetNames();

@@ -93,7 +93,7 @@ TEST(HddnetColmapCommand, PresetSetsDefaultsAndExplicitOptionsWin) {
   EXPECT_FALSE(fs::exists(dir / "x.db"));  // refused before any database is created
   const auto unknown = RunHddnetColmap("feature_extractor --HDDNetExtraction.preset quick");
   EXPECT_EQ(unknown.code, 2);
-  EXPECT_NE(unknown.out.find("known: default, release, fast"), std::string::npos) << unknown.out;
+  EXPECT_NE(unknown.out.find("known: default, release, fast, sfm"), std::string::npos) << unknown.out;
 }
 
 TEST(HddnetColmapCommand, ExitStatusReflectsTheRun) {

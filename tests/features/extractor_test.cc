@@ -386,6 +386,13 @@ TEST(ExtractionOptions, PresetsSetTheSchemeOnly) {
   EXPECT_EQ(o.precision, d.precision);
   EXPECT_EQ(o.max_image_size, d.max_image_size);
   EXPECT_EQ(o.max_num_features, 500);
+  o.ApplyPreset("sfm");
+  EXPECT_EQ(o.cross_level_radius, 2.0);
+  EXPECT_EQ(o.num_levels_up, d.num_levels_up);
+  EXPECT_EQ(o.max_image_size, d.max_image_size);
+  o.ApplyPreset("fast");  // the radius is a scheme option: reset too
+  EXPECT_EQ(o.cross_level_radius, d.cross_level_radius);
+  o.ApplyPreset("default");
   try {
     o.ApplyPreset("quick");
     FAIL();
@@ -393,7 +400,7 @@ TEST(ExtractionOptions, PresetsSetTheSchemeOnly) {
     EXPECT_NE(std::string(e.what()).find("quick"), std::string::npos);
     EXPECT_NE(std::string(e.what()).find("release"), std::string::npos);  // lists the known
   }
-  EXPECT_EQ(HDDNetExtractionOptions::PresetNames().size(), 3u);
+  EXPECT_EQ(HDDNetExtractionOptions::PresetNames().size(), 4u);
   // "auto" resolves to a concrete precision, and the resume text records that one.
   const std::string r = d.ResolvedPrecision();
   EXPECT_TRUE(r == "fp32" || r == "bf16") << r;

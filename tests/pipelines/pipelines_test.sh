@@ -19,9 +19,9 @@ cell() { echo "$1" | awk -F'|' -v i="$2" '{gsub(/ /, "", $(i + 1)); print $(i + 
 # ETH protocol: 8 views, SIFT cut to the same budget beside HDD-Net.
 "$HDD" generate_scene --output_path "$TMP/scene" --num_images 8 > /dev/null
 bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/eth" --scenes "$TMP/scene" \
-  --methods "sift_cut hddnet" --build_path "$BUILD" --max_num_features 1024 \
+  --methods "sift_cut hddnet hddnet-sfm" --build_path "$BUILD" --max_num_features 1024 \
   --max_image_size 640 --num_threads 1 > "$TMP/eth.log" 2>&1 || { cat "$TMP/eth.log"; fail "eth_benchmark.sh"; }
-for m in sift_cut hddnet; do
+for m in sift_cut hddnet hddnet-sfm; do
   r=$(row "$TMP/eth/results.md" scene "$m")
   [[ "$(cell "$r" 18)" == ok ]] || fail "eth $m: status '$(cell "$r" 18)'"
   [[ "$(cell "$r" 4)" == 8 ]] || fail "eth $m: registered $(cell "$r" 4) of 8 images"
