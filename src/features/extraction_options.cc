@@ -67,9 +67,10 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
     max_image_size = 896;
   } else if (name == "sfm") {
     // One keypoint per place across the pyramid: more distinct places for the same
-    // budget, so more SfM points at a lower reprojection error on ETH, for a lower
-    // Oxford-affine MMA (copies are easy correct matches there): models/README.md,
-    // "Keypoints across levels".
+    // budget, so on ETH more SfM points than SIFT cut to the same count (the default has
+    // fewer), at a reprojection error above the default's and below SIFT's; Oxford's MMA
+    // is lower (copies are easy correct matches there). models/README.md, "Keypoints
+    // across levels".
     cross_level_radius = 2;
   } else {
     std::string known;

@@ -3,6 +3,7 @@
 # (hddnet_colmap generate_scene: exact cameras) with the shipped model and COLMAP SIFT,
 # and checks their reports: every stage ok, every image registered, every query localised,
 # poses close to the truth. Also: bad options and missing scenes fail with a message.
+# About 80 s on 2 cores.
 #   pipelines_test.sh <build dir> <source dir> <scratch dir> <colmap executable>
 set -euo pipefail
 BUILD="$1"; SRC="$2"; TMP="$3"; COLMAP="$4"
@@ -50,7 +51,7 @@ for m in "hddnet | native" "sift | image_registrator"; do
   [[ "$(cell "$r" 7 | cut -d/ -f2)" == 100.0 ]] || fail "localisation $m: scaled recall $(cell "$r" 7)"
 done
 
-# Bad input: a clear message and a non-zero exit, nothing half-written reported as done.
+# Bad input: a non-zero exit and a message that names it.
 if bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/bad" --scenes "$TMP/no-such-scene" \
      --build_path "$BUILD" > "$TMP/bad.log" 2>&1; then fail "a missing scene was accepted"; fi
 grep -q "no-such-scene" "$TMP/bad.log" || { cat "$TMP/bad.log"; fail "the error does not name the scene"; }
