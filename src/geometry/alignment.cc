@@ -9,6 +9,7 @@
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 
+#include "sfm/model_analyzer.h"  // JsonString
 #include "util/error.h"
 #include "util/misc.h"
 
@@ -203,8 +204,19 @@ std::string PoseErrorsToJson(const PoseErrors& e, int indent) {
     << pad << "\"median_position_error\": " << e.median_position_error << ",\n"
     << pad << "\"median_relative_position_error\": " << e.median_relative_position_error << ",\n"
     << pad << "\"median_rotation_error_deg\": " << e.median_rotation_error_deg << ",\n"
-    << pad << "\"max_rotation_error_deg\": " << e.max_rotation_error_deg << "\n"
-    << close << "}";
+    << pad << "\"max_rotation_error_deg\": " << e.max_rotation_error_deg << ",\n"
+    << pad << "\"per_image\": {";
+  // Per image: which cameras carry the median (names are image file names: escaped).
+  bool first = true;
+  for (const auto& [name, position_error] : e.position_errors) {
+    const auto r = e.rotation_errors_deg.find(name);
+    o << (first ? "\n" : ",\n") << pad << "  " << JsonString(name)
+      << ": {\"position_error\": " << position_error
+      << ", \"rotation_error_deg\": " << (r == e.rotation_errors_deg.end() ? 0.0 : r->second)
+      << "}";
+    first = false;
+  }
+  o << (first ? "" : "\n" + pad) << "}\n" << close << "}";
   return o.str();
 }
 

@@ -77,7 +77,7 @@ NamedPoses ReadColmapImagesText(const std::string& images_txt);
 // (images.txt) or an images.txt file.
 NamedPoses ReadGroundTruthPoses(const std::string& path);
 
-// JSON object of the summary values (not the per-image maps).
+// JSON object of the summary values and, under "per_image", each image's errors.
 std::string PoseErrorsToJson(const PoseErrors& e, int indent = 2);
 
 }  // namespace hddnet

@@ -77,6 +77,14 @@ TEST(Alignment, PoseErrorsAreFrameInvariant) {
   EXPECT_NEAR(e.rotation_errors_deg.at("img0"), 2.0 / 7, 1e-3);
   EXPECT_NEAR(e.median_rotation_error_deg, 2.0 / 7, 1e-3);
   EXPECT_NEAR(e.max_rotation_error_deg, 2.0 * 6 / 7, 1e-3);
+  // The JSON names each image with its errors (camera 3 carries the large rotation).
+  const std::string json = PoseErrorsToJson(e);
+  const size_t img3 = json.find("\"img3\": {\"position_error\": ");
+  ASSERT_NE(img3, std::string::npos) << json;
+  EXPECT_NEAR(std::stod(json.substr(json.find("\"rotation_error_deg\": ", img3) + 22)),
+              2.0 * 6 / 7, 1e-3)
+      << json;
+  EXPECT_EQ(json.find("not_in_gt"), std::string::npos) << json;
   // Fewer than 3 common images.
   NamedPoses two{{"img0", est["img0"]}, {"img1", est["img1"]}};
   EXPECT_THROW(ComputePoseErrors(two, gt), Error);
