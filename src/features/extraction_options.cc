@@ -35,10 +35,7 @@ void HDDNetExtractionOptions::Check() const {
 std::string HDDNetExtractionOptions::ResolvedPrecision() const {
   if (precision != "auto") return precision;
   if (use_gpu) return "fp32";
-  __builtin_cpu_init();
-  const bool native_bf16 =
-      __builtin_cpu_supports("avx512bf16") || __builtin_cpu_supports("amx-bf16");
-  return native_bf16 ? "bf16" : "fp32";
+  return CpuHasNativeBf16() ? "bf16" : "fp32";
 }
 
 std::vector<std::string> HDDNetExtractionOptions::PresetNames() {

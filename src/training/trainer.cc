@@ -186,8 +186,8 @@ void TrainerOptions::Check() const {
   HDDNET_CHECK(lr_decay_steps >= 0, "train.lr_decay_steps must be >= 0");
   HDDNET_CHECK(clip_grad_norm >= 0, "train.clip_grad_norm must be >= 0");
   HDDNET_CHECK(num_threads >= 1, "train.num_threads must be >= 1");
-  HDDNET_CHECK(precision == "fp32" || precision == "bf16", "train.precision must be 'fp32' or 'bf16', got '",
-               precision, "'");
+  HDDNET_CHECK(precision == "fp32" || precision == "bf16" || precision == "auto",
+               "train.precision must be 'fp32', 'bf16' or 'auto', got '", precision, "'");
   HDDNET_CHECK(device == "cpu" || device == "cuda", "train.device must be 'cpu' or 'cuda', got '", device, "'");
   HDDNET_CHECK(log_every >= 1, "train.log_every must be >= 1");
   HDDNET_CHECK(checkpoint_every >= 0, "train.checkpoint_every must be >= 0");
@@ -206,6 +206,11 @@ void TrainerOptions::Check() const {
 
 // ---------------------------------------------------------------------------
 // Helpers
+
+std::string TrainerOptions::ResolvedPrecision() const {
+  if (precision != "auto") return precision;
+  return device == "cpu" && CpuHasNativeBf16() ? "bf16" : "fp32";
+}
 
 namespace {
 
@@ -421,6 +426,7 @@ struct Trainer::Impl {
   double elapsed_before = 0;  // training seconds of earlier runs (resume)
   Tensor u8_a, u8_b;          // reused batch buffers
   std::string ckpt_dir;
+  bool bf16_ = false;  // train.precision, resolved
 
   struct Batch {
     Tensor a, b, h_b2a, h_a2b;
@@ -430,6 +436,7 @@ struct Trainer::Impl {
 
   void Setup() {
     o.Check();
+    bf16_ = o.ResolvedPrecision() == "bf16";
     torch::set_num_threads(o.num_threads);
     if (o.device == "cuda") {
       HDDNET_CHECK(torch::cuda::is_available(),
@@ -517,7 +524,7 @@ struct Trainer::Impl {
   // losses run in float).
   template <typename Net>
   Tensor Forward(Net& net, const Tensor& x) {
-    CpuAutocast autocast(o.precision == "bf16");
+    CpuAutocast autocast(bf16_);
     return net->forward(x).to(torch::kFloat32);
   }
 
@@ -953,8 +960,12 @@ struct Trainer::Impl {
               << (o.TrainsDetector() && o.TrainsDescriptor() ? " + " : "")
               << (o.TrainsDescriptor() ? "descriptor" : "") << " (" << o.model_variant << ", "
               << o.schedule << ") on " << data.train.size() << " pairs, batch " << o.batch_size
-              << ", " << o.num_threads << " thread(s), " << o.device << ", steps " << step << " -> "
-              << o.max_steps << std::endl;
+              << ", " << o.num_threads << " thread(s), " << o.device << ", "
+              << o.ResolvedPrecision() << ", steps " << step << " -> " << o.max_steps << std::endl;
+    if (bf16_ && !CpuHasNativeBf16())
+      std::cout << "Warning: train.precision = \"bf16\" on a CPU without AVX512-BF16 or AMX: "
+                   "LibTorch emulates it, far slower than fp32 (use \"auto\" or \"fp32\")"
+                << std::endl;
     Timer total;
     if (o.validate_at_start && step == 0 && !data.validation.empty()) RunValidation(&summary, 0);
     double step_seconds = 0;  // training steps only (no validation, no checkpoints)

@@ -54,10 +54,12 @@ struct TrainerOptions {
   bool random_swap = true;      // swap source and destination of a pair at random
   int num_threads = 1;
   bool channels_last = true;
-  // Precision of the networks' forward and backward passes: "fp32", or "bf16" (CPU
+  // Precision of the networks' forward and backward passes: "fp32", "bf16" (CPU
   // autocast: convolutions in bfloat16 with float accumulation; weights, losses and Adam
-  // stay float). bf16 runs the convolutions ~1.8x faster on AVX512-BF16 CPUs.
+  // stay float), or "auto": bf16 where the CPU has AVX512-BF16 or AMX (there it runs the
+  // convolutions ~1.8x faster), else fp32 (bf16 is emulated there, 25-30x slower).
   std::string precision = "fp32";
+  std::string ResolvedPrecision() const;  // "fp32" or "bf16"
   std::string device = "cpu";   // cpu | cuda (needs a CUDA LibTorch)
   uint64_t seed = 12345;
   int64_t log_every = 10;

@@ -30,6 +30,11 @@ int ResolveNumThreads(int requested, int max_useful) {
   return std::max(1, std::min(n, max_useful));
 }
 
+bool CpuHasNativeBf16() {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx512bf16") || __builtin_cpu_supports("amx-bf16");
+}
+
 std::string FormatDouble(double v) {
   char buf[64];  // std::to_chars' shortest form: fixed or scientific, whichever is shorter
   const auto r = std::to_chars(buf, buf + sizeof(buf), v);

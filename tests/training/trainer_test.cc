@@ -411,6 +411,14 @@ TEST(Trainer, Bf16StepsStayCloseToFloatAndLearn) {
   TrainerOptions bad = f;
   bad.precision = "fp16";
   EXPECT_THROW(bad.Check(), Error);
+  // "auto" is bf16 only where the CPU runs it natively (emulated bf16 is 25-30x slower).
+  TrainerOptions a = f;
+  a.precision = "auto";
+  EXPECT_NO_THROW(a.Check());
+  EXPECT_EQ(a.ResolvedPrecision(), CpuHasNativeBf16() ? "bf16" : "fp32");
+  a.device = "cuda";
+  EXPECT_EQ(a.ResolvedPrecision(), "fp32");
+  EXPECT_EQ(b.ResolvedPrecision(), "bf16");
 }
 
 TEST(Trainer, ValidationMetricsOnIdenticalAndMisregisteredPairs) {
