@@ -10,6 +10,7 @@
 #include "colmap_plugin/commands.h"
 #include "colmap_plugin/option_manager.h"
 #include "geometry/alignment.h"
+#include "localization/model_errors.h"
 #include "localization/reconstruction.h"
 #include "sfm/colmap_runner.h"
 #include "sfm/mapper.h"
@@ -68,13 +69,16 @@ int RunMapperCommand(int argc, char** argv) {
 }
 
 int RunModelAnalyzerCommand(int argc, char** argv) {
-  std::string path, json_path, ground_truth_path, colmap_exe;
+  std::string path, json_path, ground_truth_path, database_path, colmap_exe;
   OptionManager opts("model_analyzer");
   opts.AddRequired("path", &path, "COLMAP model folder (binary or text)");
   opts.Add("output_json", &json_path, "also write the statistics as JSON to this file");
   opts.Add("ground_truth_path", &ground_truth_path,
            "ground-truth cameras (folder of Strecha *.camera files, or a COLMAP text model / "
            "images.txt): adds pose errors after a similarity alignment");
+  opts.Add("database_path", &database_path,
+           "the database the model was built from: adds the reprojection error by keypoint "
+           "scale (half-octave bins; HDD-Net's pyramid levels)");
   opts.Add("colmap_executable", &colmap_exe,
            "colmap executable (default: $HDDNET_COLMAP_EXECUTABLE, else colmap on PATH)");
   int code = 0;
@@ -97,6 +101,15 @@ int RunModelAnalyzerCommand(int argc, char** argv) {
                 << e.scene_size << ")\n"
                 << "Median rotation error: " << e.median_rotation_error_deg << " deg\n";
       json += ",\n  \"pose_errors\": " + PoseErrorsToJson(e, 4);
+    }
+    if (!database_path.empty()) {
+      const std::vector<ScaleBinErrors> bins =
+          ReprojectionErrorsByScale(ReadColmapModel(path), ReadKeypointScales(database_path));
+      std::cout << "Reprojection error by keypoint scale (observations, mean / median px):\n";
+      for (const ScaleBinErrors& b : bins)
+        std::cout << "  [" << b.scale_min << ", " << b.scale_max << "): " << b.observations
+                  << ", " << b.mean_px << " / " << b.median_px << "\n";
+      json += ",\n  \"reprojection_error_by_keypoint_scale\": " + ScaleBinErrorsToJson(bins, 4);
     }
     json += "\n}\n";
     if (!json_path.empty()) WriteFileAtomic(json_path, json);

@@ -123,7 +123,7 @@ for scene in $SCENES; do
       if [[ "$status" == ok ]]; then
         best=$(grep -m1 '^Largest model: ' "$log" | sed 's/^Largest model: //')
         gtarg=(); [[ -n "$gt" ]] && gtarg=(--ground_truth_path "$gt")
-        stage "$w/analysis.txt" "$HDD" model_analyzer --path "$best" --output_json "$w/model.json" "${gtarg[@]}" \
+        stage "$w/analysis.txt" "$HDD" model_analyzer --path "$best" --database_path "$db" --output_json "$w/model.json" "${gtarg[@]}" \
           || status="failed: model_analyzer"
       fi
     fi

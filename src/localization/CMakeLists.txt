@@ -6,6 +6,7 @@ add_library(hddnet_localization STATIC
   benchmark_split.cc
   evaluation.cc
   localizer.cc
+  model_errors.cc
   pairs.cc
   reconstruction.cc
   triangulation.cc)

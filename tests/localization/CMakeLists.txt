@@ -4,4 +4,5 @@ hddnet_add_test(localization_test
   evaluation_test.cc
   benchmark_split_test.cc
   triangulation_test.cc
+  model_errors_test.cc
   LIBS hddnet_localization)
