@@ -104,6 +104,10 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
   AddBool("HDDNetExtraction.subpixel_refinement", &e->subpixel_refinement,
           "sub-pixel keypoints from a quadratic fit of the score map (0: integer "
           "pixels of each level, the release)");
+  Add("HDDNetExtraction.subpixel_method", &e->subpixel_method,
+      "quadratic (3x3 fit) or soft_argmax (M-SIP's soft-argmax over subpixel_window px)");
+  Add("HDDNetExtraction.subpixel_window", &e->subpixel_window,
+      "soft_argmax's window (odd, level pixels)");
   Add("HDDNetExtraction.precision", &e->precision,
       "auto (bf16 where the CPU has AVX512-BF16 or AMX, else fp32), fp32, or bf16: "
       "the networks' convolutions in bfloat16");

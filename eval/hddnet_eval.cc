@@ -111,6 +111,10 @@ int RunHomography(int argc, char** argv) {
        po::value(&hx.subpixel_refinement)->default_value(hx.subpixel_refinement),
        "HDD-Net keypoints refined to sub-pixel positions on the score map (0: integer "
        "pixels of each pyramid level, the release)")
+      ("subpixel_method", po::value(&hx.subpixel_method)->default_value(hx.subpixel_method),
+       "HDD-Net sub-pixel refinement: quadratic or soft_argmax")
+      ("subpixel_window", po::value(&hx.subpixel_window)->default_value(hx.subpixel_window),
+       "HDD-Net soft_argmax window (odd, level pixels)")
       ("level_quota_exponent",
        po::value(&hx.level_quota_exponent)->default_value(hx.level_quota_exponent),
        "HDD-Net keypoints per level grow with level area^exponent (1: the release)")

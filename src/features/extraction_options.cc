@@ -24,6 +24,11 @@ void HDDNetExtractionOptions::Check() const {
                "--HDDNetExtraction.level_quota_exponent must be in [0, 2]");
   HDDNET_CHECK(cross_level_radius >= 0 && cross_level_radius <= 64,
                "--HDDNetExtraction.cross_level_radius must be in [0, 64] pixels");
+  HDDNET_CHECK(subpixel_method == "quadratic" || subpixel_method == "soft_argmax",
+               "--HDDNetExtraction.subpixel_method must be quadratic or soft_argmax, got '",
+               subpixel_method, "'");
+  HDDNET_CHECK(subpixel_window >= 3 && subpixel_window <= 31 && subpixel_window % 2 == 1,
+               "--HDDNetExtraction.subpixel_window must be odd, in [3, 31]");
   HDDNET_CHECK(border_size >= 0, "--HDDNetExtraction.border_size must be >= 0");
   HDDNET_CHECK(strip_pixels >= 0, "--HDDNetExtraction.strip_pixels must be >= 0 (0: whole levels)");
   HDDNET_CHECK(precision == "auto" || precision == "fp32" || precision == "bf16",
@@ -89,6 +94,9 @@ std::string HDDNetExtractionOptions::FeatureAffectingText() const {
   if (level_quota_exponent != 1.0) os << ";level_quota_exponent=" << level_quota_exponent;
   // Absent at 0 (the release), for the same reason.
   if (cross_level_radius != 0.0) os << ";cross_level_radius=" << cross_level_radius;
+  // Absent at quadratic (the only method before the option existed).
+  if (subpixel_refinement && subpixel_method != "quadratic")
+    os << ";subpixel_method=" << subpixel_method << ";subpixel_window=" << subpixel_window;
   // Resolved, and absent at fp32: databases written before the option existed resume.
   if (ResolvedPrecision() != "fp32") os << ";precision=" << ResolvedPrecision();
   return os.str();
@@ -102,7 +110,11 @@ std::string HDDNetExtractionOptions::SchemeText() const {
     os << "pyramid x" << pyramid_factor << " (" << num_levels_up << " up, " << num_levels_down
        << " down), descriptor " << (describe_each_level ? "on each level" : "on the input image");
   }
-  os << ", " << (subpixel_refinement ? "sub-pixel" : "integer") << " keypoints, "
+  os << ", " << (subpixel_refinement ? "sub-pixel" : "integer") << " keypoints"
+     << (subpixel_refinement && subpixel_method != "quadratic"
+             ? " (" + subpixel_method + " " + std::to_string(subpixel_window) + ")"
+             : "")
+     << ", "
      << ResolvedPrecision() << (precision == "auto" ? " (auto)" : "");
   return os.str();
 }

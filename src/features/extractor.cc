@@ -127,7 +127,10 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       cv::Mat smap(levels[l].image.rows, levels[l].image.cols, CV_32FC1, score.data_ptr<float>());
       peaks[l] = FindLocalMaxima(smap, options_.nms_size, options_.border_size);
       // Refined first, so the mask sees the position the keypoint gets.
-      if (options_.subpixel_refinement) RefinePeaks(smap, &peaks[l]);
+      if (options_.subpixel_refinement && options_.subpixel_method == "soft_argmax")
+        RefinePeaksSoftArgmax(smap, options_.subpixel_window, &peaks[l]);
+      else if (options_.subpixel_refinement)
+        RefinePeaks(smap, &peaks[l]);
       if (!mask.empty()) FilterMasked(levels[l], mask, &peaks[l]);
     }
     // Each budget's selection (quotas depend on the budget), as peak indices per level.

@@ -43,6 +43,10 @@ struct HDDNetExtractionOptions {
   // maximum (RefinePeaks). The release keeps integer level pixels; its effect on
   // accuracy is measured with eval/ (models/README.md).
   bool subpixel_refinement = true;
+  // How: "quadratic" (the fit above, RefinePeaks) or "soft_argmax" (RefinePeaksSoftArgmax
+  // over subpixel_window pixels: the detector's training-time localisation).
+  std::string subpixel_method = "quadratic";
+  int subpixel_window = 5;
   // "fp32", "bf16" (the networks' convolutions in bfloat16, CPU autocast: fast with
   // AVX512-BF16 or AMX, emulated and slow without), or "auto": bf16 where the CPU has
   // AVX512-BF16 or AMX-BF16, else fp32. On Oxford-affine bf16 changed no group's MMA by

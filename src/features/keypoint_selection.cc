@@ -52,6 +52,28 @@ void RefinePeaks(const cv::Mat& score, std::vector<ScorePeak>* peaks) {
   }
 }
 
+void RefinePeaksSoftArgmax(const cv::Mat& score, int window, std::vector<ScorePeak>* peaks) {
+  HDDNET_CHECK(score.type() == CV_32FC1, "RefinePeaksSoftArgmax: score map must be CV_32FC1");
+  HDDNET_CHECK(window >= 3 && window % 2 == 1, "RefinePeaksSoftArgmax: window must be odd and >= 3");
+  const int r = window / 2;
+  for (auto& p : *peaks) {
+    p.dx = p.dy = 0;
+    const double peak = score.at<float>(p.y, p.x);
+    if (!(peak > 0)) continue;
+    double sw = 0, sx = 0, sy = 0;
+    for (int y = std::max(0, p.y - r); y <= std::min(score.rows - 1, p.y + r); ++y)
+      for (int x = std::max(0, p.x - r); x <= std::min(score.cols - 1, p.x + r); ++x) {
+        const double w = std::exp(std::max(0.0f, score.at<float>(y, x)) / peak) - 1.0;
+        sw += w;
+        sx += w * (x - p.x);
+        sy += w * (y - p.y);
+      }
+    if (!(sw > 0)) continue;
+    p.dx = static_cast<float>(std::clamp(sx / sw, -0.5 * window, 0.5 * window));
+    p.dy = static_cast<float>(std::clamp(sy / sw, -0.5 * window, 0.5 * window));
+  }
+}
+
 std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas,
                                 double exponent) {
   std::vector<double> w;

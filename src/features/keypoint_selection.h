@@ -28,6 +28,12 @@ std::vector<ScorePeak> FindLocalMaxima(const cv::Mat& score, int nms_size, int b
 // (0, 0); offsets are clamped to half a pixel so a peak never leaves its own pixel.
 void RefinePeaks(const cv::Mat& score, std::vector<ScorePeak>* peaks);
 
+// Sets each peak's (dx, dy) to the soft-argmax of the score over the window x window
+// pixels around it, with M-SIP's index-proposal weights exp(S / S_peak) - 1 (Key.Net's
+// ip_layer: the location the detector is trained to make consistent across views). Pixels
+// outside the map are left out; offsets stay within half the window. `window` odd, >= 3.
+void RefinePeaksSoftArgmax(const cv::Mat& score, int window, std::vector<ScorePeak>* peaks);
+
 // quota_l = floor(num_points * w_l / sum(w)), w_l = area_l^exponent (1: the release's
 // quotas proportional to area; 0: equal quotas).
 std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas,

@@ -103,6 +103,43 @@ TEST(RefinePeaks, FlatRidgeAndEdgePeaksStayPut) {
   EXPECT_EQ(p[0].dx, 0.f);
 }
 
+// M-SIP's index-proposal weights exp(S / S_peak) - 1: a left neighbour at half the peak
+// and nothing else pulls the peak by -(e^0.5 - 1) / (e^0.5 - 1 + e - 1) pixels.
+TEST(RefinePeaksSoftArgmax, UsesTheIndexProposalWeights) {
+  cv::Mat s = cv::Mat::zeros(20, 20, CV_32FC1);
+  s.at<float>(10, 10) = 2.f;
+  s.at<float>(10, 9) = 1.f;
+  std::vector<ScorePeak> p{{10, 10, 2.f}};
+  RefinePeaksSoftArgmax(s, 5, &p);
+  const double a = std::exp(0.5) - 1, b = std::exp(1.0) - 1;
+  EXPECT_NEAR(p[0].dx, -a / (a + b), 1e-6);
+  EXPECT_EQ(p[0].dy, 0.f);
+  // On the map's edge the window is cut, not read outside.
+  s = cv::Mat::zeros(20, 20, CV_32FC1);
+  s.at<float>(0, 0) = 1.f;
+  s.at<float>(1, 0) = 1.f;
+  p = {{0, 0, 1.f}};
+  RefinePeaksSoftArgmax(s, 5, &p);
+  EXPECT_NEAR(p[0].dy, 0.5, 1e-6);
+  EXPECT_EQ(p[0].dx, 0.f);
+  EXPECT_THROW(RefinePeaksSoftArgmax(s, 4, &p), Error);
+}
+
+TEST(RefinePeaksSoftArgmax, GaussianBlobMovesTowardItsCentre) {
+  for (double cx : {10.0, 10.3, 9.6}) {
+    cv::Mat s(25, 25, CV_32FC1);
+    for (int y = 0; y < s.rows; ++y)
+      for (int x = 0; x < s.cols; ++x)
+        s.at<float>(y, x) = static_cast<float>(
+            std::exp(-((x - cx) * (x - cx) + (y - 12.0) * (y - 12.0)) / (2 * 1.5 * 1.5)));
+    std::vector<ScorePeak> p{PeakOf(s)};
+    RefinePeaksSoftArgmax(s, 5, &p);
+    EXPECT_NEAR(p[0].x + p[0].dx, cx, 0.25) << cx;
+    EXPECT_NEAR(p[0].y + p[0].dy, 12.0, 1e-5) << cx;
+    if (cx != 10.0) EXPECT_GT((p[0].dx) * (cx - p[0].x), 0) << cx;
+  }
+}
+
 TEST(PointsPerLevel, ProportionalToArea) {
   // Release pyramid areas relative to the base: 2, 1, 1/2, ... (factor sqrt(2)).
   std::vector<double> areas;
