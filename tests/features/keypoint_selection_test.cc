@@ -136,7 +136,9 @@ TEST(RefinePeaksSoftArgmax, GaussianBlobMovesTowardItsCentre) {
     RefinePeaksSoftArgmax(s, 5, &p);
     EXPECT_NEAR(p[0].x + p[0].dx, cx, 0.25) << cx;
     EXPECT_NEAR(p[0].y + p[0].dy, 12.0, 1e-5) << cx;
-    if (cx != 10.0) EXPECT_GT((p[0].dx) * (cx - p[0].x), 0) << cx;
+    if (cx != 10.0) {
+      EXPECT_GT(p[0].dx * (cx - p[0].x), 0) << cx;
+    }
   }
 }
 
