@@ -1,5 +1,9 @@
 #include "util/misc.h"
 
+#if defined(__x86_64__) || defined(__i386__)
+#include <cpuid.h>
+#endif
+
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -31,8 +35,15 @@ int ResolveNumThreads(int requested, int max_useful) {
 }
 
 bool CpuHasNativeBf16() {
+#if defined(__x86_64__) || defined(__i386__)
   __builtin_cpu_init();
-  return __builtin_cpu_supports("avx512bf16") || __builtin_cpu_supports("amx-bf16");
+  if (__builtin_cpu_supports("avx512bf16")) return true;
+  // AMX-BF16 from CPUID leaf 7 (EDX bit 22): clang 14's __builtin_cpu_supports lacks it.
+  unsigned a = 0, b = 0, c = 0, d = 0;
+  return __get_cpuid_count(7, 0, &a, &b, &c, &d) && ((d >> 22) & 1u);
+#else
+  return false;
+#endif
 }
 
 std::string FormatDouble(double v) {
