@@ -490,11 +490,13 @@ Reconstruction ReadColmapModel(const std::string& dir) {
   return ReadColmapBinaryModel(d);
 }
 
-NamedPoses ReadModelPoses(const std::string& dir) {
+NamedPoses PosesOf(const Reconstruction& reconstruction) {
   NamedPoses poses;
-  for (const auto& [id, image] : ReadColmapModel(dir).images) poses[image.name] = image.pose;
+  for (const auto& [id, image] : reconstruction.images) poses[image.name] = image.pose;
   return poses;
 }
+
+NamedPoses ReadModelPoses(const std::string& dir) { return PosesOf(ReadColmapModel(dir)); }
 
 namespace {
 

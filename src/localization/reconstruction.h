@@ -72,7 +72,9 @@ void WriteColmapTextModel(const Reconstruction& reconstruction, const std::strin
 // A text or binary (cameras.bin, images.bin, points3D.bin, COLMAP's layout read natively)
 // model folder. Checked with CheckConsistency; a truncated binary file is an error naming it.
 Reconstruction ReadColmapModel(const std::string& dir);
-// The registered images' poses of a text or binary model folder, by image name.
+// The registered images' poses of a model, by image name.
+NamedPoses PosesOf(const Reconstruction& reconstruction);
+// PosesOf(ReadColmapModel(dir)).
 NamedPoses ReadModelPoses(const std::string& dir);
 
 // One camera of an NVM_V3 file: `name focal qw qx qy qz cx cy cz radial 0`, where q is the

@@ -629,6 +629,20 @@ TEST(ColmapModel, ReadsATextFolderAndRefusesAnEmptyOne) {
   EXPECT_THROW(ReadColmapModel(dir + "/missing"), Error);
 }
 
+TEST(ColmapModel, PosesAreTheImagesPosesByName) {
+  const Reconstruction model = SmallModel();
+  const std::string dir = TestDir();
+  WriteColmapTextModel(model, dir + "/text");
+  for (const NamedPoses& poses : {PosesOf(model), ReadModelPoses(dir + "/text")}) {
+    ASSERT_EQ(poses.size(), model.images.size());
+    for (const auto& [id, image] : model.images) {
+      ASSERT_EQ(poses.count(image.name), 1u) << image.name;
+      EXPECT_TRUE(poses.at(image.name).R.isApprox(image.pose.R, 1e-12)) << image.name;
+      EXPECT_TRUE(poses.at(image.name).t.isApprox(image.pose.t, 1e-12)) << image.name;
+    }
+  }
+}
+
 // A binary model as COLMAP itself writes it (model_converter --output_type BIN), read
 // natively; then the same files truncated or with trailing bytes.
 TEST(ColmapModel, ReadsABinaryModelWrittenByColmap) {
