@@ -40,6 +40,8 @@ void AddMatchingOptions(OptionManager* opts, FeatureMatchingOptions* o) {
             "verification: minimum inlier ratio");
   opts->Add("HDDNetMatching.min_num_inliers", &v.min_num_inliers,
             "verification: minimum inliers of a verified pair");
+  opts->Add("HDDNetMatching.random_seed", &v.random_seed,
+            "verification: COLMAP's RANSAC seed (other seeds sample RANSAC's spread)");
   opts->AddBool("skip_geometric_verification", &o->skip_geometric_verification,
                 "only write raw matches (no colmap matches_importer)");
   opts->AddBool("wait_for_lock", &o->wait_for_lock,

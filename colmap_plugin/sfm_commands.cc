@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -48,6 +49,8 @@ int RunMapperCommand(int argc, char** argv) {
   opts.Add("colmap_executable", &o.colmap_executable,
            "colmap executable (default: $HDDNET_COLMAP_EXECUTABLE, else colmap on PATH)");
   opts.Add("Mapper.num_threads", &o.num_threads, "threads (-1: all cores)");
+  opts.Add("random_seed", &o.random_seed,
+           "COLMAP's random seed for the mapper's own draws");
   opts.Add("log_path", &o.log_path, "COLMAP's output (default: output_path/mapper.log)");
   int code = 0;
   if (!opts.Parse(static_cast<int>(own_args.size()), own_args.data(), &code)) {
@@ -91,8 +94,11 @@ int RunModelAnalyzerCommand(int argc, char** argv) {
     const ModelStatistics s = AnalyzeModel(exe, path, (work / "model_analyzer.log").string());
     PrintStatistics(s);
     std::string json = "{\n  \"statistics\": " + ModelStatisticsToJson(s, 4);
+    // Read once: both reports need the model (binary models of large scenes are big).
+    std::optional<Reconstruction> model;
+    if (!ground_truth_path.empty() || !database_path.empty()) model = ReadColmapModel(path);
     if (!ground_truth_path.empty()) {
-      const PoseErrors e = ComputePoseErrors(ReadModelPoses(path),
+      const PoseErrors e = ComputePoseErrors(PosesOf(*model),
                                              ReadGroundTruthPoses(ground_truth_path));
       std::cout << "Images with ground truth: " << e.num_compared << " of " << e.num_ground_truth
                 << "\n"
@@ -104,7 +110,7 @@ int RunModelAnalyzerCommand(int argc, char** argv) {
     }
     if (!database_path.empty()) {
       const std::vector<ScaleBinErrors> bins =
-          ReprojectionErrorsByScale(ReadColmapModel(path), ReadKeypointScales(database_path));
+          ReprojectionErrorsByScale(*model, ReadKeypointScales(database_path));
       std::cout << "Reprojection error by keypoint scale (observations, mean / median px):\n";
       for (const ScaleBinErrors& b : bins)
         std::cout << "  [" << b.scale_min << ", " << b.scale_max << "): " << b.observations

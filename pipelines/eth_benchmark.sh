@@ -12,6 +12,9 @@
 #       [--preset default|release|fast|sfm]  (HDD-Net extraction preset, README)
 #       [--matching_options "--HDDNetMatching.max_ratio 1 ..."]  (HDD-Net matcher options)
 #       [--extraction_options "--HDDNetExtraction.nms_size 9 ..."]  (HDD-Net extractor options)
+#       [--seeds K]   (verification and mapper K times on the same matches, COLMAP's
+#                      --random_seed 0 .. K-1: the table's row is seed 0's, a second table
+#                      gives the median and range over the K models)
 #
 # A scene is a folder with images/ (or images directly) and optionally gt_dense_cameras/
 # (Strecha *.camera files) or sparse_gt/ (a COLMAP text model). Writes OUT/results.md,
@@ -24,7 +27,7 @@
 set -euo pipefail
 
 OUT=""; SCENES=""; METHODS="sift hddnet"; BUILD="build"; MAXF=2048; MAXSIZE=1600
-MODEL=""; THREADS=$(nproc); UNTRAINED=0; PRESET=default; MATCHOPTS=""; EXTOPTS=""
+MODEL=""; THREADS=$(nproc); UNTRAINED=0; PRESET=default; MATCHOPTS=""; EXTOPTS=""; SEEDS=1
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --output_path) OUT="$2"; shift 2 ;;
@@ -39,11 +42,13 @@ while [[ $# -gt 0 ]]; do
     --preset) PRESET="$2"; shift 2 ;;
     --matching_options) MATCHOPTS="$2"; shift 2 ;;
     --extraction_options) EXTOPTS="$2"; shift 2 ;;
-    -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
+    --seeds) SEEDS="$2"; shift 2 ;;
+    -h|--help) sed -n '2,26p' "$0"; exit 0 ;;
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
 done
 [[ -n "$OUT" && -n "$SCENES" ]] || { echo "ERROR: --output_path and --scenes are required" >&2; exit 2; }
+[[ "$SEEDS" =~ ^[1-9][0-9]*$ ]] || { echo "ERROR: --seeds must be a whole number >= 1, got '$SEEDS'" >&2; exit 2; }
 HDD="$BUILD/colmap_plugin/hddnet_colmap"
 COLMAP="${HDDNET_COLMAP_EXECUTABLE:-colmap}"
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
@@ -57,8 +62,22 @@ OUT="$(cd "$OUT" && pwd)"
 # shellcheck source=common.sh
 source "$(dirname "$0")/common.sh"
 field() { grep -m1 "^$2:" "$1" | sed "s/^$2: *//; s/px\$//; s/ .*//"; }
+# Median position error (% of the scene) of a model_analyzer output, or nothing.
+position_error() { grep -m1 '^Median position error' "$1" | sed 's/.*(\([0-9.e+-]*\) % .*/\1/'; }
+# "median min max" of the numbers given (the mean of the middle two for an even count).
+spread() {
+  printf '%s\n' "$@" | grep -v '^$' | sort -g | awk '{ a[NR] = $1 }
+    END { if (NR == 0) { print "- - -"; exit }
+          m = NR % 2 ? a[(NR + 1) / 2] : (a[NR / 2] + a[NR / 2 + 1]) / 2
+          printf "%.4g %.4g %.4g\n", m, a[1], a[NR] }'
+}
+# Analyses the model the mapper log names as largest: LOG DATABASE ANALYSIS JSON.
+analyse() {
+  local best; best=$(grep -m1 '^Largest model: ' "$1" | sed 's/^Largest model: //')
+  stage "$3" "$HDD" model_analyzer --path "$best" --database_path "$2" --output_json "$4" "${gtarg[@]}"
+}
 
-ROWS=""; JSON_ENTRIES=""; PICS=""
+ROWS=""; JSON_ENTRIES=""; PICS=""; SEED_ROWS=""
 for scene in $SCENES; do
   [[ -d "$scene" ]] || { echo "ERROR: scene folder '$scene' not found" >&2; exit 2; }
   scene="$(cd "$scene" && pwd)"; sname="$(basename "$scene")"
@@ -110,7 +129,8 @@ for scene in $SCENES; do
         # The rerun skips the matched pairs and runs COLMAP's verifier on them.
         # shellcheck disable=SC2086
         [[ "$status" == ok ]] && { stage "$log" "$HDD" exhaustive_matcher --database_path "$db" \
-          --HDDNetMatching.num_threads "$THREADS" $MATCHOPTS || status="failed: verification"; }
+          --HDDNetMatching.num_threads "$THREADS" --HDDNetMatching.verification_num_threads "$THREADS" \
+          $MATCHOPTS || status="failed: verification"; }
         t3=$(now); t_ver=$(elapsed "$t2" "$t3"); t2="$t3"
       else
         echo "ERROR: unknown method $method" >&2; exit 2
@@ -120,12 +140,33 @@ for scene in $SCENES; do
           --Mapper.num_threads "$THREADS" || status="failed: mapper"
         t4=$(now); t_map=$(elapsed "$t2" "$t4")
       fi
+      gtarg=(); [[ -n "$gt" ]] && gtarg=(--ground_truth_path "$gt")
       if [[ "$status" == ok ]]; then
-        best=$(grep -m1 '^Largest model: ' "$log" | sed 's/^Largest model: //')
-        gtarg=(); [[ -n "$gt" ]] && gtarg=(--ground_truth_path "$gt")
-        stage "$w/analysis.txt" "$HDD" model_analyzer --path "$best" --database_path "$db" --output_json "$w/model.json" "${gtarg[@]}" \
-          || status="failed: model_analyzer"
+        analyse "$log" "$db" "$w/analysis.txt" "$w/model.json" || status="failed: model_analyzer"
       fi
+      # The other seeds: the same features and raw matches, verified anew (RANSAC's draws)
+      # in a copy of the database, then mapped. The pose errors move by several hundredths
+      # of a percent between seeds: one model alone cannot rank two methods.
+      for ((k = 1; k < SEEDS; ++k)); do
+        [[ "$status" == ok ]] || break
+        sdb="$w/database_seed$k.db"; slog="$w/pipeline_seed$k.log"
+        sqlite3 "$db" ".backup '$sdb'" && sqlite3 "$sdb" "DELETE FROM two_view_geometries;" \
+          || { status="failed: database copy (seed $k)"; break; }
+        if [[ "$kind" == hddnet ]]; then
+          # shellcheck disable=SC2086
+          stage "$slog" "$HDD" exhaustive_matcher --database_path "$sdb" --HDDNetMatching.num_threads "$THREADS" \
+            --HDDNetMatching.verification_num_threads "$THREADS" --HDDNetMatching.random_seed "$k" $MATCHOPTS \
+            || { status="failed: verification (seed $k)"; break; }
+        else
+          stage "$slog" "$COLMAP" exhaustive_matcher --database_path "$sdb" --SiftMatching.use_gpu 0 \
+            --SiftMatching.num_threads "$THREADS" --random_seed "$k" || { status="failed: verification (seed $k)"; break; }
+        fi
+        stage "$slog" "$HDD" mapper --database_path "$sdb" --image_path "$imgs" \
+          --output_path "$w/sparse_seed$k" --Mapper.num_threads "$THREADS" --random_seed "$k" \
+          || { status="failed: mapper (seed $k)"; break; }
+        analyse "$slog" "$sdb" "$w/analysis_seed$k.txt" "$w/model_seed$k.json" \
+          || status="failed: model_analyzer (seed $k)"
+      done
     fi
     reg=""; pts=""; obs=""; tl=""; opi=""; rep=""; perr=""; rerr=""; ipairs=""; imatches=""
     if [[ -f "$db" ]]; then
@@ -138,7 +179,7 @@ for scene in $SCENES; do
       tl=$(field "$a" "Mean track length"); opi=$(field "$a" "Mean observations per image")
       rep=$(field "$a" "Mean reprojection error")
       if grep -q '^Median position error' "$a"; then
-        perr=$(grep -m1 '^Median position error' "$a" | sed 's/.*(\([0-9.e+-]*\) % .*/\1/')
+        perr=$(position_error "$a")
         rerr=$(field "$a" "Median rotation error")
       fi
     fi
@@ -166,11 +207,31 @@ for scene in $SCENES; do
     fi
     label="$method"; [[ "$kind" == hddnet && "$UNTRAINED" == 1 ]] && label="$method (UNTRAINED model: smoke run)"
     ROWS+="| $sname | $label | $nimg | ${reg:--} | ${pts:--} | ${obs:--} | ${tl:--} | ${opi:--} | ${rep:--} | ${ipairs:--} | ${imatches:--} | ${perr:--} | ${rerr:--} | ${t_ext:--} | ${t_match:--} | ${t_ver:--} | ${t_map:--} | $status |"$'\n'
+    seeds_json=""
+    if [[ "$SEEDS" -gt 1 && "$status" == ok ]]; then
+      s_reg=(); s_pts=(); s_rep=(); s_perr=(); s_rerr=()
+      for ((k = 0; k < SEEDS; ++k)); do
+        a="$w/analysis_seed$k.txt"; j="$w/model_seed$k.json"
+        [[ $k == 0 ]] && { a="$w/analysis.txt"; j="$w/model.json"; }
+        s_reg+=("$(field "$a" "Registered images" || true)"); s_pts+=("$(field "$a" "Points" || true)")
+        s_rep+=("$(field "$a" "Mean reprojection error" || true)")
+        s_perr+=("$(position_error "$a" || true)"); s_rerr+=("$(field "$a" "Median rotation error" || true)")
+        seeds_json+="${seeds_json:+, }{\"random_seed\": $k, \"model\": $(cat "$j")}"
+      done
+      row="| $sname | $method |"
+      for v in "${s_reg[*]}" "${s_pts[*]}" "${s_rep[*]}" "${s_perr[*]}" "${s_rerr[*]}"; do
+        # shellcheck disable=SC2086  # the values, split on purpose
+        read -r med lo hi <<< "$(spread $v)"; row+=" $med ($lo - $hi) |"
+      done
+      SEED_ROWS+="$row"$'\n'
+    fi
     model_json="null"; [[ -f "$w/model.json" ]] && model_json=$(cat "$w/model.json")
     entry="{\"scene\": \"$sname\", \"method\": \"$method\", \"status\": \"$status\", \"images\": $nimg,"
     entry+=" \"inlier_pairs\": ${ipairs:-null}, \"inlier_matches\": ${imatches:-null},"
     entry+=" \"seconds\": {\"extraction\": ${t_ext:-null}, \"matching\": ${t_match:-null}, \"verification\": $( [[ "$t_ver" =~ ^[0-9.]+$ ]] && echo "$t_ver" || echo null ), \"mapper\": ${t_map:-null}},"
-    entry+=" \"model\": $model_json}"
+    entry+=" \"model\": $model_json"
+    [[ -n "$seeds_json" ]] && entry+=", \"mapper_seeds\": [$seeds_json]"
+    entry+="}"
     JSON_ENTRIES+="${JSON_ENTRIES:+,$'\n'}$entry"
   done
 done
@@ -178,7 +239,7 @@ done
 {
   echo "# ETH SfM benchmark protocol: results"
   echo
-  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED --preset $PRESET${MATCHOPTS:+ --matching_options \"$MATCHOPTS\"}${EXTOPTS:+ --extraction_options \"$EXTOPTS\"}\`"
+  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED --preset $PRESET${MATCHOPTS:+ --matching_options \"$MATCHOPTS\"}${EXTOPTS:+ --extraction_options \"$EXTOPTS\"}$( [[ $SEEDS -gt 1 ]] && echo " --seeds $SEEDS")\`"
   echo
   echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL, preset $PRESET"
   echo
@@ -190,6 +251,16 @@ done
   echo "similarity (rotation: chordal mean of the camera orientations; scale and translation: least"
   echo "squares over the camera centres); position error as a percentage of the scene size (the largest"
   echo "distance between two ground-truth camera centres). Times are wall-clock seconds of each stage."
+  if [[ -n "$SEED_ROWS" ]]; then
+    echo
+    echo "## Over $SEEDS seeds (COLMAP --random_seed 0 .. $((SEEDS - 1)) for verification and mapper, the same raw matches)"
+    echo
+    echo "Median (min - max) over the runs' largest models; the table above is seed 0's."
+    echo
+    echo "| scene | method | registered | sparse points | reproj. error (px) | median position error (% of scene) | median rotation error (deg) |"
+    echo "|---|---|---|---|---|---|---|"
+    printf "%s" "$SEED_ROWS"
+  fi
   if [[ -n "$PICS" ]]; then
     echo
     echo "## Pictures"

@@ -25,6 +25,7 @@ void VerificationOptions::Check() const {
                min_num_inliers);
   HDDNET_CHECK(num_threads == -1 || num_threads >= 1,
                "HDDNetMatching.num_threads must be -1 (all cores) or >= 1, got ", num_threads);
+  HDDNET_CHECK(random_seed >= 0, "HDDNetMatching.random_seed must be >= 0, got ", random_seed);
 }
 
 namespace {
@@ -73,7 +74,8 @@ void VerifyWithColmap(const std::string& database_path,
              Num(options.max_error), "--SiftMatching.confidence", Num(options.confidence),
              "--SiftMatching.max_num_trials", std::to_string(options.max_num_trials),
              "--SiftMatching.min_inlier_ratio", Num(options.min_inlier_ratio),
-             "--SiftMatching.min_num_inliers", std::to_string(options.min_num_inliers)},
+             "--SiftMatching.min_num_inliers", std::to_string(options.min_num_inliers),
+             "--random_seed", std::to_string(options.random_seed)},
             VerificationLogPath(database_path, options));
 }
 

@@ -19,6 +19,9 @@ struct VerificationOptions {
   double min_inlier_ratio = 0.25;
   int min_num_inliers = 15;
   int num_threads = -1;  // -1 = all cores
+  // COLMAP's --random_seed for RANSAC (its default is 0). With one thread a seed repeats
+  // the result exactly; other seeds sample RANSAC's spread on the same matches.
+  int random_seed = 0;
   // Folder for the pair list and COLMAP's log; "" = <database>.hddnet_verification/.
   std::string work_path;
   void Check() const;  // throws Error naming the bad option

@@ -20,6 +20,7 @@ void MapperOptions::Check() const {
   HDDNET_CHECK(!output_path.empty(), "MapperOptions.output_path is empty");
   HDDNET_CHECK(num_threads == -1 || num_threads >= 1,
                "Mapper.num_threads must be -1 (all cores) or >= 1, got ", num_threads);
+  HDDNET_CHECK(random_seed >= 0, "random_seed must be >= 0, got ", random_seed);
 }
 
 namespace {
@@ -48,7 +49,8 @@ MapperResult RunMapper(const MapperOptions& options) {
   std::vector<std::string> args = {"mapper", "--database_path", options.database_path,
                                    "--image_path", options.image_path, "--output_path",
                                    options.output_path, "--Mapper.num_threads",
-                                   std::to_string(threads)};
+                                   std::to_string(threads), "--random_seed",
+                                   std::to_string(options.random_seed)};
   args.insert(args.end(), options.extra_args.begin(), options.extra_args.end());
   RunColmap(exe, args, log);
 

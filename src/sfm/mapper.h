@@ -13,6 +13,10 @@ struct MapperOptions {
   std::string output_path;  // created when missing; models go to output_path/0, 1, ...
   std::string colmap_executable;  // "" = ColmapExecutable()
   int num_threads = -1;           // --Mapper.num_threads (-1 = all cores)
+  // COLMAP's --random_seed (default 0) for the mapper's own draws. On Herz-Jesu seeds 0
+  // and 1 gave the same model: the spread between runs comes from the verifier's RANSAC
+  // (VerificationOptions::random_seed).
+  int random_seed = 0;
   // Passed through verbatim, e.g. {"--Mapper.ba_refine_focal_length", "0"}.
   std::vector<std::string> extra_args;
   // COLMAP's output; "" = output_path/mapper.log.

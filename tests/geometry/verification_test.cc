@@ -104,6 +104,7 @@ TEST(Verification, ColmapKeepsTrueMatchesAndDropsOutliers) {
   VerificationOptions o;
   o.colmap_executable = COLMAP_EXECUTABLE;
   o.num_threads = 2;
+  o.random_seed = 3;  // not COLMAP's default: the option reaches it and is accepted
   VerifyWithColmap(db_path, {{"one.png", "two.png"}}, o);
   auto db = Database::Open(db_path);
   const auto g = db->ReadTwoViewGeometry(id1, id2);
@@ -136,6 +137,9 @@ TEST(Verification, BadOptionsAndInputs) {
   EXPECT_THROW(o.Check(), Error);
   o = VerificationOptions();
   o.confidence = 1;
+  EXPECT_THROW(o.Check(), Error);
+  o = VerificationOptions();
+  o.random_seed = -1;
   EXPECT_THROW(o.Check(), Error);
   o = VerificationOptions();
   EXPECT_THROW(VerifyWithColmap("/nonexistent/db.db", {{"a", "b"}}, o), Error);

@@ -13,15 +13,15 @@ HDD="$BUILD/colmap_plugin/hddnet_colmap"
 rm -rf "$TMP"; mkdir -p "$TMP"
 fail() { echo "FAILED: $*" >&2; exit 1; }
 
-# A report's table row for one method: its cells, '|'-separated (first cell empty).
-row() { grep "^| $2 | $3 |" "$1" || fail "no row '$2 | $3' in $1"; }
+# A report's (first) table row for one method: its cells, '|'-separated (first cell empty).
+row() { grep -m1 "^| $2 | $3 |" "$1" || fail "no row '$2 | $3' in $1"; }
 cell() { echo "$1" | awk -F'|' -v i="$2" '{gsub(/ /, "", $(i + 1)); print $(i + 1)}'; }
 
 # ETH protocol: 8 views, SIFT cut to the same budget beside HDD-Net.
 "$HDD" generate_scene --output_path "$TMP/scene" --num_images 8 > /dev/null
 bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/eth" --scenes "$TMP/scene" \
   --methods "sift_cut hddnet hddnet-sfm" --build_path "$BUILD" --max_num_features 1024 \
-  --max_image_size 640 --num_threads 1 > "$TMP/eth.log" 2>&1 || { cat "$TMP/eth.log"; fail "eth_benchmark.sh"; }
+  --max_image_size 640 --num_threads 1 --seeds 2 > "$TMP/eth.log" 2>&1 || { cat "$TMP/eth.log"; fail "eth_benchmark.sh"; }
 for m in sift_cut hddnet hddnet-sfm; do
   r=$(row "$TMP/eth/results.md" scene "$m")
   [[ "$(cell "$r" 18)" == ok ]] || fail "eth $m: status '$(cell "$r" 18)'"
@@ -31,6 +31,18 @@ for m in sift_cut hddnet hddnet-sfm; do
   awk -v e="$(cell "$r" 12)" 'BEGIN { exit !(e + 0 < 1) }' || fail "eth $m: position error $(cell "$r" 12) %"
 done
 grep -q '"method": "hddnet", "status": "ok"' "$TMP/eth/results.json" || fail "results.json lacks the hddnet run"
+# --seeds 2: a second verification and mapper run per method, summarised in its own table
+# (registered, points, reprojection, position, rotation: "median (min - max)").
+grep -q '^## Over 2 seeds' "$TMP/eth/results.md" || fail "no table over the seeds"
+for m in sift_cut hddnet hddnet-sfm; do
+  [[ -s "$TMP/eth/scene/$m/model_seed1.json" ]] || fail "eth $m: no model for seed 1"
+  r=$(grep "^| scene | $m |" "$TMP/eth/results.md" | sed -n 2p)
+  [[ -n "$r" ]] || fail "eth $m: no row over the seeds"
+  [[ "$(cell "$r" 3)" == "8(8-8)" ]] || fail "eth $m: registered over seeds '$(cell "$r" 3)'"
+  awk -v e="$(cell "$r" 6 | sed 's/(.*//')" 'BEGIN { exit !(e + 0 > 0 && e + 0 < 1) }' \
+    || fail "eth $m: median position error over seeds '$(cell "$r" 6)'"
+done
+[[ $(grep -c '"random_seed": ' "$TMP/eth/results.json") == 6 ]] || fail "results.json lacks the seeds' models"
 [[ -s "$TMP/eth/scene/hddnet/pictures/matches_most.png" ]] || fail "no match picture"
 
 # Localisation: 12 views, every 3rd a query, the truth as a Middlebury-style parameter file

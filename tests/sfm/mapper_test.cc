@@ -60,7 +60,9 @@ TEST_F(MapperTest, PicksTheModelWithMostRegisteredImages) {
   EXPECT_EQ(r.Best()->path, (dir_ / "sparse" / "1").string());
   const std::string args = ReadFileToString((dir_ / "args.txt").string());
   EXPECT_NE(args.find("mapper --database_path " + o_.database_path), std::string::npos) << args;
-  EXPECT_NE(args.find("--Mapper.num_threads 2 --Mapper.ba_refine_focal_length 0"), std::string::npos) << args;
+  EXPECT_NE(args.find("--Mapper.num_threads 2 --random_seed 0 --Mapper.ba_refine_focal_length 0"),
+            std::string::npos)
+      << args;
   // A second run into the same folder would mix models: refused.
   EXPECT_THROW(RunMapper(o_), Error);
 }
@@ -86,6 +88,17 @@ TEST_F(MapperTest, BadOptions) {
   o = o_;
   o.num_threads = 0;
   EXPECT_THROW(RunMapper(o), Error);
+  o = o_;
+  o.random_seed = -1;
+  EXPECT_THROW(RunMapper(o), Error);
+}
+
+TEST_F(MapperTest, PassesTheRandomSeed) {
+  MapperOptions o = o_;
+  o.random_seed = 7;
+  RunMapper(o);
+  const std::string args = ReadFileToString((dir_ / "args.txt").string());
+  EXPECT_NE(args.find("--random_seed 7 "), std::string::npos) << args;
 }
 
 }  // namespace
