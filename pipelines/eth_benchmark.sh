@@ -12,9 +12,9 @@
 #       [--preset default|release|fast|sfm]  (HDD-Net extraction preset, README)
 #       [--matching_options "--HDDNetMatching.max_ratio 1 ..."]  (HDD-Net matcher options)
 #       [--extraction_options "--HDDNetExtraction.nms_size 9 ..."]  (HDD-Net extractor options)
-#       [--seeds K]   (verification and mapper K times on the same matches, COLMAP's
-#                      --random_seed 0 .. K-1: the table's row is seed 0's, a second table
-#                      gives the median and range over the K models)
+#       [--seeds K]   (matching (SIFT), verification and mapper K times on the same
+#                      features, COLMAP's --random_seed 0 .. K-1: the table's row is seed
+#                      0's, a second table gives the median and range over the K models)
 #
 # A scene is a folder with images/ (or images directly) and optionally gt_dense_cameras/
 # (Strecha *.camera files) or sparse_gt/ (a COLMAP text model). Writes OUT/results.md,
@@ -144,13 +144,16 @@ for scene in $SCENES; do
       if [[ "$status" == ok ]]; then
         analyse "$log" "$db" "$w/analysis.txt" "$w/model.json" || status="failed: model_analyzer"
       fi
-      # The other seeds: the same features and raw matches, verified anew (RANSAC's draws)
-      # in a copy of the database, then mapped. The pose errors move by several hundredths
-      # of a percent between seeds: one model alone cannot rank two methods.
+      # The other seeds: the same features in a copy of the database, matched (SIFT: COLMAP's
+      # CPU matcher gave other raw matches for the same features between runs; HDD-Net's
+      # brute-force matches repeat, so they are kept) and verified anew (RANSAC's draws),
+      # then mapped. One model alone cannot rank two methods whose errors differ by less
+      # than their spread.
       for ((k = 1; k < SEEDS; ++k)); do
         [[ "$status" == ok ]] || break
         sdb="$w/database_seed$k.db"; slog="$w/pipeline_seed$k.log"
-        sqlite3 "$db" ".backup '$sdb'" && sqlite3 "$sdb" "DELETE FROM two_view_geometries;" \
+        clear="DELETE FROM two_view_geometries;"; [[ "$kind" == hddnet ]] || clear+=" DELETE FROM matches;"
+        sqlite3 "$db" ".backup '$sdb'" && sqlite3 "$sdb" "$clear" \
           || { status="failed: database copy (seed $k)"; break; }
         if [[ "$kind" == hddnet ]]; then
           # shellcheck disable=SC2086
@@ -253,7 +256,7 @@ done
   echo "distance between two ground-truth camera centres). Times are wall-clock seconds of each stage."
   if [[ -n "$SEED_ROWS" ]]; then
     echo
-    echo "## Over $SEEDS seeds (COLMAP --random_seed 0 .. $((SEEDS - 1)) for verification and mapper, the same raw matches)"
+    echo "## Over $SEEDS seeds (COLMAP --random_seed 0 .. $((SEEDS - 1)); the same features, SIFT matched again, every method verified and mapped again)"
     echo
     echo "Median (min - max) over the runs' largest models; the table above is seed 0's."
     echo
