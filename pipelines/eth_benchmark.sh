@@ -76,6 +76,23 @@ analyse() {
   local best; best=$(grep -m1 '^Largest model: ' "$1" | sed 's/^Largest model: //')
   stage "$3" "$HDD" model_analyzer --path "$best" --database_path "$2" --output_json "$4" "${gtarg[@]}"
 }
+# The stages --seeds repeats: LOG DATABASE SEED (COLMAP's --random_seed; 0 is its default).
+# COLMAP's exhaustive matcher matches and verifies in one pass.
+sift_match() {
+  stage "$1" "$COLMAP" exhaustive_matcher --database_path "$2" --SiftMatching.use_gpu 0 \
+    --SiftMatching.num_threads "$THREADS" --random_seed "$3"
+}
+# HDD-Net's matcher run again skips the matched pairs and runs COLMAP's verifier on them.
+hddnet_verify() {
+  # shellcheck disable=SC2086  # $MATCHOPTS: "--option value ..." pairs, split on purpose
+  stage "$1" "$HDD" exhaustive_matcher --database_path "$2" --HDDNetMatching.num_threads "$THREADS" \
+    --HDDNetMatching.verification_num_threads "$THREADS" --HDDNetMatching.random_seed "$3" $MATCHOPTS
+}
+# LOG DATABASE SEED OUTPUT_FOLDER
+run_mapper() {
+  stage "$1" "$HDD" mapper --database_path "$2" --image_path "$imgs" --output_path "$4" \
+    --Mapper.num_threads "$THREADS" --random_seed "$3"
+}
 
 ROWS=""; JSON_ENTRIES=""; PICS=""; SEED_ROWS=""
 for scene in $SCENES; do
@@ -107,9 +124,8 @@ for scene in $SCENES; do
         [[ "$method" == sift_cut && "$status" == ok ]] && { stage "$log" "$HDD" feature_cutter \
           --database_path "$db" --max_num_features "$MAXF" || status="failed: feature_cutter"; }
         t1=$(now); t_ext=$(elapsed "$t0" "$t1")
-        # COLMAP's exhaustive matcher matches and verifies in one pass: timed as matching.
-        [[ "$status" == ok ]] && { stage "$log" "$COLMAP" exhaustive_matcher --database_path "$db" \
-          --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$THREADS" || status="failed: matching"; }
+        # Matching and verification in one pass: timed as matching.
+        [[ "$status" == ok ]] && { sift_match "$log" "$db" 0 || status="failed: matching"; }
         t2=$(now); t_match=$(elapsed "$t1" "$t2"); t_ver="(in matching)"
       elif [[ "$kind" == "hddnet" ]]; then
         # shellcheck disable=SC2086  # $EXTOPTS: "--option value ..." pairs, split on purpose
@@ -126,18 +142,13 @@ for scene in $SCENES; do
           --HDDNetMatching.num_threads "$THREADS" --skip_geometric_verification 1 $MATCHOPTS \
           || status="failed: matching"; }
         t2=$(now); t_match=$(elapsed "$t1" "$t2")
-        # The rerun skips the matched pairs and runs COLMAP's verifier on them.
-        # shellcheck disable=SC2086
-        [[ "$status" == ok ]] && { stage "$log" "$HDD" exhaustive_matcher --database_path "$db" \
-          --HDDNetMatching.num_threads "$THREADS" --HDDNetMatching.verification_num_threads "$THREADS" \
-          $MATCHOPTS || status="failed: verification"; }
+        [[ "$status" == ok ]] && { hddnet_verify "$log" "$db" 0 || status="failed: verification"; }
         t3=$(now); t_ver=$(elapsed "$t2" "$t3"); t2="$t3"
       else
         echo "ERROR: unknown method $method" >&2; exit 2
       fi
       if [[ "$status" == ok ]]; then
-        stage "$log" "$HDD" mapper --database_path "$db" --image_path "$imgs" --output_path "$w/sparse" \
-          --Mapper.num_threads "$THREADS" || status="failed: mapper"
+        run_mapper "$log" "$db" 0 "$w/sparse" || status="failed: mapper"
         t4=$(now); t_map=$(elapsed "$t2" "$t4")
       fi
       gtarg=(); [[ -n "$gt" ]] && gtarg=(--ground_truth_path "$gt")
@@ -156,17 +167,11 @@ for scene in $SCENES; do
         sqlite3 "$db" ".backup '$sdb'" && sqlite3 "$sdb" "$clear" \
           || { status="failed: database copy (seed $k)"; break; }
         if [[ "$kind" == hddnet ]]; then
-          # shellcheck disable=SC2086
-          stage "$slog" "$HDD" exhaustive_matcher --database_path "$sdb" --HDDNetMatching.num_threads "$THREADS" \
-            --HDDNetMatching.verification_num_threads "$THREADS" --HDDNetMatching.random_seed "$k" $MATCHOPTS \
-            || { status="failed: verification (seed $k)"; break; }
+          hddnet_verify "$slog" "$sdb" "$k" || { status="failed: verification (seed $k)"; break; }
         else
-          stage "$slog" "$COLMAP" exhaustive_matcher --database_path "$sdb" --SiftMatching.use_gpu 0 \
-            --SiftMatching.num_threads "$THREADS" --random_seed "$k" || { status="failed: verification (seed $k)"; break; }
+          sift_match "$slog" "$sdb" "$k" || { status="failed: verification (seed $k)"; break; }
         fi
-        stage "$slog" "$HDD" mapper --database_path "$sdb" --image_path "$imgs" \
-          --output_path "$w/sparse_seed$k" --Mapper.num_threads "$THREADS" --random_seed "$k" \
-          || { status="failed: mapper (seed $k)"; break; }
+        run_mapper "$slog" "$sdb" "$k" "$w/sparse_seed$k" || { status="failed: mapper (seed $k)"; break; }
         analyse "$slog" "$sdb" "$w/analysis_seed$k.txt" "$w/model_seed$k.json" \
           || status="failed: model_analyzer (seed $k)"
       done
