@@ -183,10 +183,51 @@ NamedPoses ReadColmapImagesText(const std::string& images_txt) {
   return poses;
 }
 
+std::vector<MiddleburyCamera> ReadMiddleburyParFile(const std::string& path) {
+  int count = -1;
+  std::vector<MiddleburyCamera> out;
+  ForEachDataLine(path, [&](const std::string& line, int line_number) {
+    std::istringstream ls(line);
+    if (count < 0) {
+      HDDNET_CHECK(static_cast<bool>(ls >> count) && count > 0, path, ":", line_number,
+                   ": expected the camera count");
+      return;
+    }
+    MiddleburyCamera c;
+    c.line_number = line_number;
+    std::vector<double> v(21);
+    ls >> c.name;
+    for (double& x : v) ls >> x;
+    HDDNET_CHECK(!ls.fail(), path, ":", line_number, ": expected 'name k11..k33 r11..r33 t1 t2 t3'");
+    for (int r = 0; r < 3; ++r) {
+      for (int k = 0; k < 3; ++k) {
+        c.K(r, k) = v[3 * r + k];
+        c.pose.R(r, k) = v[9 + 3 * r + k];
+      }
+    }
+    HDDNET_CHECK(std::abs(c.pose.R.determinant() - 1) < 1e-3, path, ":", line_number,
+                 ": R is not a rotation (det ", c.pose.R.determinant(), ")");
+    c.pose.t = Eigen::Vector3d(v[18], v[19], v[20]);
+    out.push_back(c);
+  });
+  HDDNET_CHECK(count > 0 && static_cast<int>(out.size()) == count, path, ": announces ", count,
+               " cameras but lists ", out.size());
+  return out;
+}
+
 NamedPoses ReadGroundTruthPoses(const std::string& path) {
   namespace fs = std::filesystem;
   HDDNET_CHECK(fs::exists(path), "ground truth ", path, " does not exist");
-  if (fs::is_regular_file(path)) return ReadColmapImagesText(path);
+  if (fs::is_regular_file(path)) {
+    // Middlebury names its parameter files <scene>_par.txt.
+    const std::string name = fs::path(path).filename().string();
+    if (name.size() > 8 && name.compare(name.size() - 8, 8, "_par.txt") == 0) {
+      NamedPoses poses;
+      for (const MiddleburyCamera& c : ReadMiddleburyParFile(path)) poses[c.name] = c.pose;
+      return poses;
+    }
+    return ReadColmapImagesText(path);
+  }
   if (fs::is_regular_file(fs::path(path) / "images.txt"))
     return ReadColmapImagesText((fs::path(path) / "images.txt").string());
   return ReadStrechaCameras(path);

@@ -69,12 +69,22 @@ StrechaCamera ReadStrechaCameraFile(const std::string& path);
 // Every <image name>.camera file of `dir`, by image name. Throws Error when the folder is
 // missing or holds none.
 std::map<std::string, StrechaCamera> ReadStrechaCameraFolder(const std::string& dir);
+// One camera of a Middlebury multi-view parameter file (*_par.txt: the camera count, then
+// `name k11..k33 r11..r33 t1 t2 t3` per line, P = K [R | t]).
+struct MiddleburyCamera {
+  std::string name;
+  Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
+  CameraPose pose;
+  int line_number = 0;  // in the file, for messages about the camera
+};
+// The file's cameras in file order. Throws Error naming the file and line on bad input.
+std::vector<MiddleburyCamera> ReadMiddleburyParFile(const std::string& path);
 // A COLMAP text model's images.txt (IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME, then a
 // line of points per image). Throws Error naming the file and line on bad input.
 NamedPoses ReadColmapImagesText(const std::string& images_txt);
 
 // Ground truth from `path`: a folder of Strecha *.camera files, a COLMAP text model folder
-// (images.txt) or an images.txt file.
+// (images.txt), a Middlebury *_par.txt file or an images.txt file.
 NamedPoses ReadGroundTruthPoses(const std::string& path);
 
 // JSON object of the summary values and, under "per_image", each image's errors.

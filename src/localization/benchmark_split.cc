@@ -7,6 +7,7 @@
 #include <Eigen/LU>
 #include <opencv2/imgcodecs.hpp>
 
+#include "geometry/alignment.h"
 #include "image/camera_models.h"
 #include "util/error.h"
 #include "util/misc.h"
@@ -32,43 +33,16 @@ std::vector<ReferenceImage> ReadStrechaFolder(const std::string& dir) {
   return out;
 }
 
-// Middlebury's `<count>` then `name k11..k33 r11..r33 t1 t2 t3` (P = K [R | t]).
+// Middlebury's par file; the image sizes from the images themselves.
 std::vector<ReferenceImage> ReadMiddleburyPar(const std::string& path, const std::string& image_path) {
-  int count = -1;
   std::vector<ReferenceImage> out;
-  ForEachDataLine(path, [&](const std::string& line, int line_number) {
-    std::istringstream ls(line);
-    if (count < 0) {
-      HDDNET_CHECK(static_cast<bool>(ls >> count) && count > 0, path, ":", line_number,
-                   ": expected the camera count");
-      return;
-    }
-    std::string name;
-    std::vector<double> v(21);
-    ls >> name;
-    for (double& x : v) ls >> x;
-    HDDNET_CHECK(!ls.fail(), path, ":", line_number, ": expected 'name k11..k33 r11..r33 t1 t2 t3'");
-    Eigen::Matrix3d K, R;
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 3; ++c) {
-        K(r, c) = v[3 * r + c];
-        R(r, c) = v[9 + 3 * r + c];
-      }
-    }
-    HDDNET_CHECK(std::abs(R.determinant() - 1) < 1e-3, path, ":", line_number,
-                 ": R is not a rotation (det ", R.determinant(), ")");
-    const std::string image = (fs::path(image_path) / name).string();
+  for (const MiddleburyCamera& c : ReadMiddleburyParFile(path)) {
+    const std::string image = (fs::path(image_path) / c.name).string();
     const cv::Mat header = cv::imread(image, cv::IMREAD_UNCHANGED);
-    HDDNET_CHECK(!header.empty(), path, ":", line_number, ": cannot read the image ", image,
+    HDDNET_CHECK(!header.empty(), path, ":", c.line_number, ": cannot read the image ", image,
                  " (its size is the camera's)");
-    ReferenceImage r;
-    r.intrinsics = PinholeIntrinsics(name, K, header.cols, header.rows);
-    r.pose.R = R;
-    r.pose.t = Eigen::Vector3d(v[18], v[19], v[20]);
-    out.push_back(r);
-  });
-  HDDNET_CHECK(count > 0 && static_cast<int>(out.size()) == count, path, ": announces ", count,
-               " cameras but lists ", out.size());
+    out.push_back({PinholeIntrinsics(c.name, c.K, header.cols, header.rows), c.pose});
+  }
   return out;
 }
 

@@ -128,5 +128,44 @@ TEST(Alignment, ReadsStrechaAndColmapGroundTruth) {
   EXPECT_THROW(ReadGroundTruthPoses((dir / "missing").string()), Error);
 }
 
+// Middlebury's *_par.txt (count, then name K R t with P = K [R | t]): poses as given,
+// world-to-camera; errors name the file and line.
+TEST(Alignment, ReadsMiddleburyGroundTruth) {
+  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "geometry" / "gt_middlebury";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::mt19937 rng(4);
+  const Eigen::Matrix3d R = RandomRotation(&rng);
+  {
+    std::ofstream f(dir / "temple_par.txt");
+    f.precision(17);
+    f << "2\nb.png 1520 0 302 0 1525 246 0 0 1";
+    for (int r = 0; r < 3; ++r) f << " " << R(r, 0) << " " << R(r, 1) << " " << R(r, 2);
+    f << " 0.5 -0.25 0.75\na.png 1520 0 302 0 1525 246 0 0 1 1 0 0 0 1 0 0 0 1 0 0 1\n";
+  }
+  const NamedPoses m = ReadGroundTruthPoses((dir / "temple_par.txt").string());
+  ASSERT_EQ(m.size(), 2u);
+  EXPECT_LT((m.at("b.png").R - R).norm(), 1e-12);
+  EXPECT_LT((m.at("b.png").t - Eigen::Vector3d(0.5, -0.25, 0.75)).norm(), 1e-15);
+  EXPECT_LT((m.at("a.png").Center() - Eigen::Vector3d(0, 0, -1)).norm(), 1e-15);
+  const std::vector<MiddleburyCamera> cams = ReadMiddleburyParFile((dir / "temple_par.txt").string());
+  ASSERT_EQ(cams.size(), 2u);
+  EXPECT_EQ(cams[0].name, "b.png");  // file order
+  EXPECT_EQ(cams[0].line_number, 2);
+  EXPECT_EQ(cams[1].K(1, 1), 1525);
+  // A count the lines do not match, and a rotation that is not one.
+  std::ofstream(dir / "count_par.txt") << "3\na.png 1 0 0 0 1 0 0 0 1 1 0 0 0 1 0 0 0 1 0 0 1\n";
+  std::ofstream(dir / "scaled_par.txt") << "1\na.png 1 0 0 0 1 0 0 0 1 2 0 0 0 2 0 0 0 2 0 0 1\n";
+  for (const char* bad : {"count_par.txt", "scaled_par.txt"}) {
+    const std::string path = (dir / bad).string();
+    try {
+      ReadGroundTruthPoses(path);
+      ADD_FAILURE() << bad << " was accepted";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+    }
+  }
+}
+
 }  // namespace
 }  // namespace hddnet
