@@ -108,15 +108,27 @@ int RunPointTriangulatorCommand(int argc, char** argv) {
 }
 
 int RunSetIntrinsics(int argc, char** argv) {
-  std::string database_path, intrinsics_path;
+  std::string database_path, intrinsics_path, ground_truth_path, image_path;
   OptionManager opts("set_intrinsics");
   opts.AddRequired("database_path", &database_path, "database whose cameras are updated");
-  opts.AddRequired("intrinsics_path", &intrinsics_path,
-                   "known intrinsics 'name MODEL W H params...' (e.g. the queries' list)");
+  opts.Add("intrinsics_path", &intrinsics_path,
+           "known intrinsics 'name MODEL W H params...' (e.g. the queries' list)");
+  opts.Add("ground_truth_path", &ground_truth_path,
+           "or the intrinsics of ground-truth cameras: a folder of Strecha *.camera files, a "
+           "Middlebury *_par.txt file or a COLMAP model folder");
+  opts.Add("image_path", &image_path, "the images (Middlebury: for their sizes)");
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
   try {
-    const std::vector<ImageIntrinsics> list = ReadIntrinsicsList(intrinsics_path);
+    HDDNET_CHECK(intrinsics_path.empty() != ground_truth_path.empty(),
+                 "set_intrinsics: give exactly one of --intrinsics_path and --ground_truth_path");
+    std::vector<ImageIntrinsics> list;
+    if (!intrinsics_path.empty()) {
+      list = ReadIntrinsicsList(intrinsics_path);
+    } else {
+      for (const ReferenceImage& r : ReadGroundTruthCameras(ground_truth_path, image_path))
+        list.push_back(r.intrinsics);
+    }
     const std::unique_ptr<Database> database = Database::Open(database_path);
     const int n = WriteKnownIntrinsics(database.get(), list);
     std::cout << n << " cameras of " << list.size() << " images set (prior_focal_length 1) in "

@@ -66,7 +66,7 @@ const std::vector<Command>& Commands() {
       {"point_triangulator", COMMAND(hddnet::RunPointTriangulatorCommand),
        "triangulate a reference model of known poses (NVM or COLMAP) with colmap point_triangulator"},
       {"set_intrinsics", COMMAND(hddnet::RunSetIntrinsics),
-       "write known intrinsics (e.g. the queries') into a database's cameras, marked as known"},
+       "write known intrinsics (a list, or ground-truth cameras') into a database's cameras, marked as known"},
       {"pairs_from_retrieval", COMMAND(hddnet::RunPairsFromRetrieval),
        "query-to-reference pairs: top-k reference images per query by VLAD"},
       {"pairs_from_covisibility", COMMAND(hddnet::RunPairsFromCovisibility),

@@ -15,19 +15,25 @@
 #       [--seeds K]   (matching (SIFT), verification and mapper K times on the same
 #                      features, COLMAP's --random_seed 0 .. K-1: the table's row is seed
 #                      0's, a second table gives the median and range over the K models)
+#       [--intrinsics estimated|ground_truth]  (estimated: the protocol, one camera per image
+#                      with COLMAP's ImageReader defaults, self-calibrated by the mapper;
+#                      ground_truth: every method's cameras set to the scene's ground-truth
+#                      intrinsics before verification, and the mapper keeps them fixed)
 #
 # A scene is a folder with images/ (or images directly) and optionally gt_dense_cameras/
-# (Strecha *.camera files) or sparse_gt/ (a COLMAP text model). Writes OUT/results.md,
+# (Strecha *.camera files), sparse_gt/ (a COLMAP text model) or one *_par.txt (Middlebury). Writes OUT/results.md,
 # OUT/results.json and per scene and method OUT/<scene>/<method>/ (database, models, logs).
 # Methods: sift = COLMAP 3.8 CPU SIFT with its defaults except max_num_features (and GPU off);
 # sift_cut = the same, cut to its top max_num_features by scale (hddnet_colmap feature_cutter);
 # hddnet = hddnet_colmap feature_extractor + exhaustive_matcher (COLMAP's verifier);
 # hddnet-<preset> (e.g. hddnet-sfm) = the same with that extraction preset instead of --preset.
-# Both use the same camera handling (COLMAP's ImageReader defaults), mapper and analysis.
+# Both use the same camera handling (COLMAP's ImageReader defaults, or with --intrinsics
+# ground_truth the scene's), mapper and analysis.
 set -euo pipefail
 
 OUT=""; SCENES=""; METHODS="sift hddnet"; BUILD="build"; MAXF=2048; MAXSIZE=1600
 MODEL=""; THREADS=$(nproc); UNTRAINED=0; PRESET=default; MATCHOPTS=""; EXTOPTS=""; SEEDS=1
+INTRINSICS=estimated
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --output_path) OUT="$2"; shift 2 ;;
@@ -43,12 +49,22 @@ while [[ $# -gt 0 ]]; do
     --matching_options) MATCHOPTS="$2"; shift 2 ;;
     --extraction_options) EXTOPTS="$2"; shift 2 ;;
     --seeds) SEEDS="$2"; shift 2 ;;
-    -h|--help) sed -n '2,26p' "$0"; exit 0 ;;
+    --intrinsics) INTRINSICS="$2"; shift 2 ;;
+    -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
 done
 [[ -n "$OUT" && -n "$SCENES" ]] || { echo "ERROR: --output_path and --scenes are required" >&2; exit 2; }
 [[ "$SEEDS" =~ ^[1-9][0-9]*$ ]] || { echo "ERROR: --seeds must be a whole number >= 1, got '$SEEDS'" >&2; exit 2; }
+[[ "$INTRINSICS" == estimated || "$INTRINSICS" == ground_truth ]] \
+  || { echo "ERROR: --intrinsics must be estimated or ground_truth, got '$INTRINSICS'" >&2; exit 2; }
+# With known intrinsics the mapper must not refine them (COLMAP refines focal length and
+# distortion by default). On Strecha's scenes the protocol's camera (SIMPLE_RADIAL, the
+# principal point at the image centre) cannot take the true one (fx != fy, the principal
+# point 15 px off the centre), and its pose errors measure that as much as the features.
+MAPOPTS=()
+[[ "$INTRINSICS" == ground_truth ]] && MAPOPTS=(--Mapper.ba_refine_focal_length 0 \
+  --Mapper.ba_refine_principal_point 0 --Mapper.ba_refine_extra_params 0)
 HDD="$BUILD/colmap_plugin/hddnet_colmap"
 COLMAP="${HDDNET_COLMAP_EXECUTABLE:-colmap}"
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
@@ -91,7 +107,13 @@ hddnet_verify() {
 # LOG DATABASE SEED OUTPUT_FOLDER
 run_mapper() {
   stage "$1" "$HDD" mapper --database_path "$2" --image_path "$imgs" --output_path "$4" \
-    --Mapper.num_threads "$THREADS" --random_seed "$3"
+    --Mapper.num_threads "$THREADS" --random_seed "$3" "${MAPOPTS[@]}"
+}
+# --intrinsics ground_truth: LOG DATABASE. Before verification, which then estimates
+# essential matrices as it does for any camera with a known focal length.
+known_intrinsics() {
+  [[ "$INTRINSICS" == ground_truth ]] || return 0
+  stage "$1" "$HDD" set_intrinsics --database_path "$2" --ground_truth_path "$gt" --image_path "$imgs"
 }
 
 ROWS=""; JSON_ENTRIES=""; PICS=""; SEED_ROWS=""
@@ -102,6 +124,13 @@ for scene in $SCENES; do
   gt=""
   [[ -d "$scene/gt_dense_cameras" ]] && gt="$scene/gt_dense_cameras"
   [[ -z "$gt" && -d "$scene/sparse_gt" ]] && gt="$scene/sparse_gt"
+  # Middlebury's multi-view scenes: one <scene>_par.txt beside the images.
+  if [[ -z "$gt" ]]; then
+    pars=("$scene"/*_par.txt)
+    [[ ${#pars[@]} == 1 && -f "${pars[0]}" ]] && gt="${pars[0]}"
+  fi
+  [[ -n "$gt" || "$INTRINSICS" == estimated ]] || {
+    echo "ERROR: --intrinsics ground_truth: scene '$scene' has no gt_dense_cameras/, sparse_gt/ or *_par.txt" >&2; exit 2; }
   for method in $METHODS; do
     w="$OUT/$sname/$method"; rm -rf "$w"; mkdir -p "$w/sparse"
     log="$w/pipeline.log"; db="$w/database.db"
@@ -124,6 +153,7 @@ for scene in $SCENES; do
         [[ "$method" == sift_cut && "$status" == ok ]] && { stage "$log" "$HDD" feature_cutter \
           --database_path "$db" --max_num_features "$MAXF" || status="failed: feature_cutter"; }
         t1=$(now); t_ext=$(elapsed "$t0" "$t1")
+        [[ "$status" == ok ]] && { known_intrinsics "$log" "$db" || status="failed: set_intrinsics"; }
         # Matching and verification in one pass: timed as matching.
         [[ "$status" == ok ]] && { sift_match "$log" "$db" 0 || status="failed: matching"; }
         t2=$(now); t_match=$(elapsed "$t1" "$t2"); t_ver="(in matching)"
@@ -136,6 +166,7 @@ for scene in $SCENES; do
           --HDDNetExtraction.preset "$mpreset" $EXTOPTS \
           || status="failed: extraction"
         t1=$(now); t_ext=$(elapsed "$t0" "$t1")
+        [[ "$status" == ok ]] && { known_intrinsics "$log" "$db" || status="failed: set_intrinsics"; }
         # Word-split on purpose: "--option value ..." pairs.
         # shellcheck disable=SC2086
         [[ "$status" == ok ]] && { stage "$log" "$HDD" exhaustive_matcher --database_path "$db" \
@@ -235,6 +266,7 @@ for scene in $SCENES; do
     fi
     model_json="null"; [[ -f "$w/model.json" ]] && model_json=$(cat "$w/model.json")
     entry="{\"scene\": \"$sname\", \"method\": \"$method\", \"status\": \"$status\", \"images\": $nimg,"
+    entry+=" \"intrinsics\": \"$INTRINSICS\","
     entry+=" \"inlier_pairs\": ${ipairs:-null}, \"inlier_matches\": ${imatches:-null},"
     entry+=" \"seconds\": {\"extraction\": ${t_ext:-null}, \"matching\": ${t_match:-null}, \"verification\": $( [[ "$t_ver" =~ ^[0-9.]+$ ]] && echo "$t_ver" || echo null ), \"mapper\": ${t_map:-null}},"
     entry+=" \"model\": $model_json"
@@ -247,7 +279,7 @@ done
 {
   echo "# ETH SfM benchmark protocol: results"
   echo
-  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED --preset $PRESET${MATCHOPTS:+ --matching_options \"$MATCHOPTS\"}${EXTOPTS:+ --extraction_options \"$EXTOPTS\"}$( [[ $SEEDS -gt 1 ]] && echo " --seeds $SEEDS")\`"
+  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED --preset $PRESET${MATCHOPTS:+ --matching_options \"$MATCHOPTS\"}${EXTOPTS:+ --extraction_options \"$EXTOPTS\"}$( [[ $SEEDS -gt 1 ]] && echo " --seeds $SEEDS")$( [[ $INTRINSICS != estimated ]] && echo " --intrinsics $INTRINSICS")\`"
   echo
   echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL, preset $PRESET"
   echo
@@ -259,6 +291,11 @@ done
   echo "similarity (rotation: chordal mean of the camera orientations; scale and translation: least"
   echo "squares over the camera centres); position error as a percentage of the scene size (the largest"
   echo "distance between two ground-truth camera centres). Times are wall-clock seconds of each stage."
+  if [[ "$INTRINSICS" == ground_truth ]]; then
+    echo
+    echo "Intrinsics: the ground truth's (\`hddnet_colmap set_intrinsics --ground_truth_path\`), fixed in the"
+    echo "mapper's bundle adjustment; not the protocol's self-calibration."
+  fi
   if [[ -n "$SEED_ROWS" ]]; then
     echo
     echo "## Over $SEEDS seeds (COLMAP --random_seed 0 .. $((SEEDS - 1)); the same features, SIFT matched again, every method verified and mapped again)"

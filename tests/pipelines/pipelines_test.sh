@@ -3,7 +3,7 @@
 # (hddnet_colmap generate_scene: exact cameras) with the shipped model and COLMAP SIFT,
 # and checks their reports: every stage ok, every image registered, every query localised,
 # poses close to the truth. Also: bad options and missing scenes fail with a message.
-# About 80 s on 2 cores.
+# About 9 minutes on 2 cores beside a training run and an ETH run (2026-12-20).
 #   pipelines_test.sh <build dir> <source dir> <scratch dir> <colmap executable>
 set -euo pipefail
 BUILD="$1"; SRC="$2"; TMP="$3"; COLMAP="$4"
@@ -44,6 +44,32 @@ for m in sift_cut hddnet hddnet-sfm; do
 done
 [[ $(grep -c '"random_seed": ' "$TMP/eth/results.json") == 6 ]] || fail "results.json lacks the seeds' models"
 [[ -s "$TMP/eth/scene/hddnet/pictures/matches_most.png" ]] || fail "no match picture"
+
+# --intrinsics ground_truth: every method's cameras are the truth's (sparse_gt/, PINHOLE),
+# marked known before verification, and the mapper keeps them (it refines them otherwise).
+bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/eth_gt" --scenes "$TMP/scene" \
+  --methods "sift_cut hddnet" --build_path "$BUILD" --max_num_features 1024 \
+  --max_image_size 640 --num_threads 1 --intrinsics ground_truth > "$TMP/eth_gt.log" 2>&1 \
+  || { cat "$TMP/eth_gt.log"; fail "eth_benchmark.sh --intrinsics ground_truth"; }
+truth=$(awk '!/^#/ { $1 = ""; print substr($0, 2) }' "$TMP/scene/sparse_gt/cameras.txt")
+for m in sift_cut hddnet; do
+  r=$(row "$TMP/eth_gt/results.md" scene "$m")
+  [[ "$(cell "$r" 18)" == ok && "$(cell "$r" 4)" == 8 ]] || fail "eth_gt $m: '$r'"
+  [[ $(sqlite3 "$TMP/eth_gt/scene/$m/database.db" \
+       "SELECT count(*) FROM cameras WHERE model = 1 AND prior_focal_length = 1") == 8 ]] \
+    || fail "eth_gt $m: the database's cameras are not the known PINHOLE ones"
+  mkdir -p "$TMP/eth_gt/$m.txt"
+  "$COLMAP" model_converter --input_path "$TMP/eth_gt/scene/$m/sparse/0" \
+    --output_path "$TMP/eth_gt/$m.txt" --output_type TXT > /dev/null 2>&1 || fail "eth_gt $m: model_converter"
+  model=$(awk '!/^#/ { $1 = ""; print substr($0, 2) }' "$TMP/eth_gt/$m.txt/cameras.txt" | sort -u)
+  [[ "$model" == "$truth" ]] || fail "eth_gt $m: the model's cameras '$model' are not the truth's '$truth'"
+done
+grep -q '"intrinsics": "ground_truth"' "$TMP/eth_gt/results.json" || fail "results.json does not say the intrinsics"
+mkdir -p "$TMP/nogt"; cp -r "$TMP/scene/images" "$TMP/nogt/"
+if bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/bad_gt" --scenes "$TMP/nogt" \
+     --build_path "$BUILD" --intrinsics ground_truth > "$TMP/bad_gt.log" 2>&1; then
+  fail "--intrinsics ground_truth was accepted for a scene without ground truth"; fi
+grep -q "nogt' has no gt_dense_cameras" "$TMP/bad_gt.log" || { cat "$TMP/bad_gt.log"; fail "the error does not name the scene"; }
 
 # Localisation: 12 views, every 3rd a query, the truth as a Middlebury-style parameter file
 # (count, then NAME K(9) R(9) t(3)), converted from generate_scene's cameras.txt.
