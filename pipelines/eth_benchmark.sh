@@ -21,8 +21,9 @@
 #                      intrinsics before verification, and the mapper keeps them fixed)
 #
 # A scene is a folder with images/ (or images directly) and optionally gt_dense_cameras/
-# (Strecha *.camera files), sparse_gt/ (a COLMAP text model) or one *_par.txt (Middlebury). Writes OUT/results.md,
-# OUT/results.json and per scene and method OUT/<scene>/<method>/ (database, models, logs).
+# (Strecha *.camera files), sparse_gt/ (a COLMAP text model) or one *_par.txt
+# (Middlebury). Writes OUT/results.md, OUT/results.json and per scene and method
+# OUT/<scene>/<method>/ (database, models, logs).
 # Methods: sift = COLMAP 3.8 CPU SIFT with its defaults except max_num_features (and GPU off);
 # sift_cut = the same, cut to its top max_num_features by scale (hddnet_colmap feature_cutter);
 # hddnet = hddnet_colmap feature_extractor + exhaustive_matcher (COLMAP's verifier);
