@@ -51,7 +51,7 @@ while [[ $# -gt 0 ]]; do
     --extraction_options) EXTOPTS="$2"; shift 2 ;;
     --seeds) SEEDS="$2"; shift 2 ;;
     --intrinsics) INTRINSICS="$2"; shift 2 ;;
-    -h|--help) sed -n '2,30p' "$0"; exit 0 ;;
+    -h|--help) awk 'NR > 1 && /^set -euo/ { exit } NR > 1' "$0"; exit 0 ;;  # the header
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
 done
