@@ -42,6 +42,7 @@ constexpr int64_t kProfileWarmupSteps = 2;
 void TrainerOptions::Visit(ConfigBinder& b) {
   b.Bind("model.variant", &model_variant);
   b.Bind("model.init", &init_model);
+  b.Bind("model.init_parts", &init_parts);
   b.Bind("model.name", &name);
 
   b.Bind("data.data_dir", &data_dir);
@@ -165,6 +166,8 @@ std::string TrainerOptions::SelectedMetric() const {
 void TrainerOptions::Check() const {
   HDDNET_CHECK(model_variant == "release" || model_variant == "paper",
                "model.variant must be 'release' or 'paper', got '", model_variant, "'");
+  HDDNET_CHECK(init_parts == "all" || init_parts == "detector",
+               "model.init_parts must be 'all' or 'detector', got '", init_parts, "'");
   HDDNET_CHECK(!data_dir.empty(), "data.data_dir is not set (--data_dir DIR)");
   HDDNET_CHECK(!output_dir.empty(), "output.output_dir is not set (--output_dir DIR)");
   data.Check();
@@ -398,13 +401,25 @@ void AppendLine(const std::string& path, const std::string& header, const std::s
   out << line << "\n";
 }
 
-// Copies parameters and buffers of `from` into `to` (same architecture).
-void CopyState(nets::HDDNet& from, nets::HDDNet& to) {
+// Copies the parameters and buffers of `from` whose names start with `prefix` ("" = all)
+// into `to` (the same architecture under that prefix).
+void CopyState(nets::HDDNet& from, nets::HDDNet& to, const std::string& prefix = "") {
   torch::NoGradGuard no_grad;
   auto src_p = from->named_parameters(true), dst_p = to->named_parameters(true);
-  for (auto& item : dst_p) item.value().copy_(src_p[item.key()]);
+  for (auto& item : dst_p)
+    if (item.key().rfind(prefix, 0) == 0) item.value().copy_(src_p[item.key()]);
   auto src_b = from->named_buffers(true), dst_b = to->named_buffers(true);
-  for (auto& item : dst_b) item.value().copy_(src_b[item.key()]);
+  for (auto& item : dst_b)
+    if (item.key().rfind(prefix, 0) == 0) item.value().copy_(src_b[item.key()]);
+}
+
+// The "detector.*" lines of a model configuration's text.
+std::string DetectorConfigText(const nets::ModelConfig& config) {
+  std::istringstream in(config.ToText());
+  std::string line, out;
+  while (std::getline(in, line))
+    if (line.rfind("detector.", 0) == 0) out += line + "\n";
+  return out;
 }
 
 }  // namespace
@@ -453,10 +468,18 @@ struct Trainer::Impl {
     if (!o.init_model.empty()) {
       nets::ModelFileInfo info;
       nets::HDDNet init = nets::LoadModelFile(o.init_model, &info);
-      HDDNET_CHECK(info.config.ToText() == model->config().ToText(), "model.init '", o.init_model,
-                   "' holds a different architecture than model.variant = ", o.model_variant);
-      CopyState(init, model);
-      std::cout << "Initialised from '" << o.init_model << "' (" << info.metadata["training_steps"]
+      if (o.init_parts == "detector") {
+        HDDNET_CHECK(DetectorConfigText(info.config) == DetectorConfigText(model->config()),
+                     "model.init '", o.init_model, "' holds a different detector architecture");
+        CopyState(init, model, "detector.");
+      } else {
+        HDDNET_CHECK(info.config.ToText() == model->config().ToText(), "model.init '",
+                     o.init_model, "' holds a different architecture than model.variant = ",
+                     o.model_variant, " (model.init_parts = detector copies its detector only)");
+        CopyState(init, model);
+      }
+      std::cout << "Initialised " << (o.init_parts == "detector" ? "the detector " : "")
+                << "from '" << o.init_model << "' (" << info.metadata["training_steps"]
                 << " steps)" << std::endl;
     }
     model->to(device);
@@ -683,7 +706,9 @@ struct Trainer::Impl {
     m["trained_parts"] = o.TrainsDetector() && o.TrainsDescriptor()
                              ? "detector+descriptor"
                              : (o.TrainsDetector() ? "detector" : "descriptor");
-    if (!o.init_model.empty()) m["initialised_from"] = o.init_model;
+    if (!o.init_model.empty())
+      m["initialised_from"] =
+          o.init_parts == "detector" ? o.init_model + " (detector only)" : o.init_model;
     m["training_seconds"] = Fixed(seconds, 0);
     m["training_device"] = o.device;
     return m;

@@ -22,6 +22,10 @@ struct TrainerOptions {
   // Start from this model file (e.g. a detector-first run's export) instead of random
   // weights; its architecture must match model_variant.
   std::string init_model;
+  // Which of init_model's parts to copy: "all" (same architecture), or "detector" (its
+  // Key.Net only, the descriptor left random: the paper variant's descriptor trained from
+  // the release line's detector start, so the two variants compare from one start).
+  std::string init_parts = "all";
   std::string name = "hddnet";  // metadata "name" of the exported model
 
   // [data]

@@ -262,6 +262,44 @@ TEST(Trainer, TwentyStepsLowerTheLossAndWriteALoadableModel) {
 #endif
 }
 
+// The paper variant's descriptor trained from a release model's detector: the detector
+// is copied (and, with the detector losses off, stays as it was), the descriptor starts
+// random; copying "all" of a release model into the paper variant is refused.
+TEST(Trainer, InitPartsDetectorCopiesOnlyTheDetectorAcrossVariants) {
+  const std::string images = ImageFolder("images_init_parts", 4);
+  const std::string init_path = TmpDir("init_parts_model") + "/release.hddnet";
+  torch::manual_seed(7);
+  nets::HDDNet release(nets::ModelConfig::Release());
+  nets::SaveModelFile(init_path, release, {{"trained_parts", "detector+descriptor"}});
+
+  TrainerOptions o = TinyOptions(images, TmpDir("init_parts_paper"));
+  o.model_variant = "paper";
+  o.init_model = init_path;
+  o.msip_weight = 0;
+  o.mstrip_weight = 0;
+  o.max_steps = 2;
+  o.init_parts = "all";
+  EXPECT_THROW(Trainer(o).Run(false), Error);
+
+  o.init_parts = "detector";
+  const TrainingSummary s = Trainer(o).Run(false);
+  nets::ModelFileInfo info;
+  nets::HDDNet trained = nets::LoadModelFile(s.final_model_path, &info);
+  EXPECT_EQ(info.config.descriptor.variant, nets::DescriptorVariant::kPaper);
+  EXPECT_NE(info.metadata.at("initialised_from").find("(detector only)"), std::string::npos);
+  torch::NoGradGuard no_grad;
+  auto want = release->detector->named_parameters(true);
+  int compared = 0;
+  for (const auto& item : trained->detector->named_parameters(true)) {
+    EXPECT_TRUE(torch::equal(item.value(), want[item.key()])) << item.key();
+    ++compared;
+  }
+  EXPECT_GT(compared, 0);
+
+  o.init_parts = "everything";
+  EXPECT_THROW(o.Check(), Error);
+}
+
 TEST(Trainer, ResumeContinuesExactlyWhereItStopped) {
   const std::string images = ImageFolder("images_resume", 4);
   // Straight run of 8 steps.
