@@ -112,6 +112,10 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
       "auto (bf16 where the CPU has AVX512-BF16 or AMX, else fp32), fp32, or bf16: "
       "the networks' convolutions in bfloat16");
   Add("HDDNetExtraction.nms_size", &e->nms_size, "non-maximum suppression window (odd, px)");
+  Add("HDDNetExtraction.nms_reference_size", &e->nms_reference_size,
+      "size-aware NMS: the window is nms_size where the image (as the networks see it) has "
+      "a longer side of at least this many pixels and shrinks in proportion below it "
+      "(odd, at least 5; 0: nms_size at every size)");
   Add("HDDNetExtraction.level_quota_exponent", &e->level_quota_exponent,
       "each pyramid level's share of the keypoints grows with its area^exponent "
       "(1: the release, half on the finest level; 0: equal shares)");
@@ -119,6 +123,20 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
       "skip a keypoint within this many pixels (of the network input) of one kept on "
       "another pyramid level, and take the level's next (0: keep all, the release)");
   Add("HDDNetExtraction.border_size", &e->border_size, "border without keypoints (px)");
+  Add("HDDNetExtraction.min_contrast", &e->min_contrast,
+      "keep a peak only where the image's standard deviation over the nms_size window "
+      "reaches this (image in [0, 1] divided by its maximum; 0: off). max_num_features is "
+      "then an upper bound: a flat or black background gives no keypoints, a blank image none");
+  Add("HDDNetExtraction.min_contrast_noise_ratio", &e->min_contrast_noise_ratio,
+      "...and at least this many times the level's estimated noise sigma (0: off)");
+  Add("HDDNetExtraction.edge_ratio", &e->edge_ratio,
+      "SIFT's edge test on the detector score's Hessian: drop peaks on ridges (edges, "
+      "frames, the networks' padding band) with principal-curvature ratio above this (0: off)");
+  AddBool("HDDNetExtraction.frame_border", &e->frame_border,
+          "dark bands along the image's edges (letterboxes, black frames) count as outside "
+          "the image: border_size applies from their inner edge (0: the release)");
+  Add("HDDNetExtraction.min_score_ratio", &e->min_score_ratio,
+      "drop peaks scoring below this fraction of the image's best peak (0: off)");
   Add("HDDNetExtraction.strip_pixels", &e->strip_pixels,
       "the descriptor runs on strips of about this many pixels: less bounds memory, "
       "below ~262144 at some cost in time; same features (0: whole levels)");

@@ -121,6 +121,22 @@ int RunHomography(int argc, char** argv) {
       ("cross_level_radius",
        po::value(&hx.cross_level_radius)->default_value(hx.cross_level_radius),
        "HDD-Net: skip keypoints within this many input pixels of one on another level")
+      ("nms_size", po::value(&hx.nms_size)->default_value(hx.nms_size),
+       "HDD-Net non-maximum suppression window (odd, level pixels)")
+      ("nms_reference_size",
+       po::value(&hx.nms_reference_size)->default_value(hx.nms_reference_size),
+       "HDD-Net: the window shrinks in proportion below this longer side (0: fixed)")
+      ("min_contrast", po::value(&hx.min_contrast)->default_value(hx.min_contrast),
+       "HDD-Net: keep peaks whose image window's standard deviation reaches this (0: off)")
+      ("min_contrast_noise_ratio",
+       po::value(&hx.min_contrast_noise_ratio)->default_value(hx.min_contrast_noise_ratio),
+       "HDD-Net: ...and this many times the level's noise sigma (0: off)")
+      ("edge_ratio", po::value(&hx.edge_ratio)->default_value(hx.edge_ratio),
+       "HDD-Net: SIFT's edge test on the score's Hessian (0: off)")
+      ("frame_border", po::value(&hx.frame_border)->default_value(hx.frame_border),
+       "HDD-Net: border_size from the inner edge of dark edge bands (letterboxes)")
+      ("min_score_ratio", po::value(&hx.min_score_ratio)->default_value(hx.min_score_ratio),
+       "HDD-Net: drop peaks below this fraction of the image's best score (0: off)")
       ("colmap", po::value(&colmap_options.colmap_executable)->default_value("colmap"),
        "COLMAP executable")
       ("root_sift", po::value(&opencv_options.root_sift)->default_value(false),

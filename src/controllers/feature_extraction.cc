@@ -372,7 +372,15 @@ class Extraction {
                 double seconds, double elapsed) {
     const double rate = done / std::max(elapsed, 1e-9);
     log_ << "[" << done << "/" << total << "] " << name << ": ";
-    if (num_keypoints >= 0) {
+    if (num_keypoints == 0) {
+      log_ << "0 keypoints (no peak passes the contrast, edge and border tests: a blank, "
+              "constant or flat image)";
+    } else if (num_keypoints > 0 && num_keypoints < o_.extraction.max_num_features) {
+      // max_num_features is an upper bound, not a quota filled from the background (and
+      // the per-level quotas round down by a few).
+      log_ << num_keypoints << " keypoints (of " << o_.extraction.max_num_features
+           << " at most)";
+    } else if (num_keypoints > 0) {
       log_ << num_keypoints << " keypoints";
     } else {
       log_ << "failed";

@@ -1,5 +1,8 @@
 #include "features/extractor.h"
+#include "features/keypoint_selection.h"
 
+#include <algorithm>
+#include <cmath>
 #include <sstream>
 
 #include "util/error.h"
@@ -20,6 +23,8 @@ void HDDNetExtractionOptions::Check() const {
   HDDNET_CHECK(num_levels_up >= 0 && num_levels_up <= 3,
                "--HDDNetExtraction.num_levels_up must be in [0, 3]");
   HDDNET_CHECK(nms_size >= 1 && nms_size % 2 == 1, "--HDDNetExtraction.nms_size must be odd");
+  HDDNET_CHECK(nms_reference_size >= 0,
+               "--HDDNetExtraction.nms_reference_size must be >= 0 (0: a fixed window)");
   HDDNET_CHECK(level_quota_exponent >= 0 && level_quota_exponent <= 2,
                "--HDDNetExtraction.level_quota_exponent must be in [0, 2]");
   HDDNET_CHECK(cross_level_radius >= 0 && cross_level_radius <= 64,
@@ -30,11 +35,30 @@ void HDDNetExtractionOptions::Check() const {
   HDDNET_CHECK(subpixel_window >= 3 && subpixel_window <= 31 && subpixel_window % 2 == 1,
                "--HDDNetExtraction.subpixel_window must be odd, in [3, 31]");
   HDDNET_CHECK(border_size >= 0, "--HDDNetExtraction.border_size must be >= 0");
+  PeakFilter().Check();
+  HDDNET_CHECK(min_score_ratio >= 0 && min_score_ratio < 1,
+               "--HDDNetExtraction.min_score_ratio must be in [0, 1)");
   HDDNET_CHECK(strip_pixels >= 0, "--HDDNetExtraction.strip_pixels must be >= 0 (0: whole levels)");
   HDDNET_CHECK(precision == "auto" || precision == "fp32" || precision == "bf16",
                "--HDDNetExtraction.precision must be auto, fp32 or bf16, got '", precision, "'");
   HDDNET_CHECK(!use_gpu || precision != "bf16",
                "--HDDNetExtraction.precision bf16 is for the CPU (use fp32 with use_gpu)");
+}
+
+int HDDNetExtractionOptions::EffectiveNmsSize(int input_longer_side) const {
+  if (nms_reference_size <= 0 || input_longer_side >= nms_reference_size) return nms_size;
+  const double scaled = static_cast<double>(nms_size) * input_longer_side / nms_reference_size;
+  const int odd = 2 * static_cast<int>(std::floor(scaled / 2)) + 1;  // odd, within 1 of it
+  return std::clamp(odd, std::min(kMinNmsSize, nms_size), nms_size);
+}
+
+PeakFilterOptions HDDNetExtractionOptions::PeakFilter() const {
+  PeakFilterOptions f;
+  f.min_contrast = min_contrast;
+  f.min_contrast_noise_ratio = min_contrast_noise_ratio;
+  f.window = nms_size < 3 ? 3 : nms_size;
+  f.edge_ratio = edge_ratio;
+  return f;
 }
 
 std::string HDDNetExtractionOptions::ResolvedPrecision() const {
@@ -57,10 +81,17 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
   describe_each_level = d.describe_each_level;
   precision = d.precision;
   cross_level_radius = d.cross_level_radius;
+  min_contrast = d.min_contrast;
+  min_contrast_noise_ratio = d.min_contrast_noise_ratio;
+  edge_ratio = d.edge_ratio;
+  min_score_ratio = d.min_score_ratio;
+  frame_border = d.frame_border;
   if (name == "default") return;
   if (name == "release") {
     num_levels_up = 1;
     precision = "fp32";
+    min_contrast = min_contrast_noise_ratio = edge_ratio = min_score_ratio = 0;
+    frame_border = false;
   } else if (name == "fast") {
     // 0.31x the pixels of a 1600 px image: 0.90-0.96x COLMAP SIFT's time there, where
     // 1024 took 1.10-1.17x (bench/results/extraction-2026-12-18.md). One descriptor pass
@@ -97,6 +128,14 @@ std::string HDDNetExtractionOptions::FeatureAffectingText() const {
   // Absent at quadratic (the only method before the option existed).
   if (subpixel_refinement && subpixel_method != "quadratic")
     os << ";subpixel_method=" << subpixel_method << ";subpixel_window=" << subpixel_window;
+  // Absent when off (the selection before the options existed). (the selection before the tests existed).
+  if (frame_border) os << ";frame_border=1";
+  if (nms_reference_size > 0) os << ";nms_reference_size=" << nms_reference_size;
+  if (min_contrast != 0 || min_contrast_noise_ratio != 0 || edge_ratio != 0 ||
+      min_score_ratio != 0)
+    os << ";min_contrast=" << min_contrast << ";min_contrast_noise_ratio="
+       << min_contrast_noise_ratio << ";edge_ratio=" << edge_ratio
+       << ";min_score_ratio=" << min_score_ratio;
   // Resolved, and absent at fp32: databases written before the option existed resume.
   if (ResolvedPrecision() != "fp32") os << ";precision=" << ResolvedPrecision();
   return os.str();

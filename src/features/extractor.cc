@@ -114,6 +114,11 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     std::vector<double> areas;
     for (const auto& l : levels) areas.push_back(static_cast<double>(l.image.total()));
 
+    // The content inside dark edge bands, in original pixels (empty rect: no bands).
+    cv::Rect2d content;
+    if (options_.frame_border) content = FrameContent(levels[BaseIndex(levels)]);
+    const cv::Mat& input = levels[BaseIndex(levels)].image;
+    const int nms_size = options_.EffectiveNmsSize(std::max(input.cols, input.rows));
     std::vector<std::vector<ScorePeak>> peaks(levels.size());
     std::vector<torch::Tensor> inputs(levels.size());
     for (size_t l = 0; l < levels.size(); ++l) {
@@ -125,7 +130,13 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       }
       RECORD_USER_SCOPE("hddnet::extract.peaks");
       cv::Mat smap(levels[l].image.rows, levels[l].image.cols, CV_32FC1, score.data_ptr<float>());
-      peaks[l] = FindLocalMaxima(smap, options_.nms_size, options_.border_size);
+      peaks[l] = FindLocalMaxima(smap, nms_size, options_.border_size);
+      if (!content.empty()) KeepInsideFrame(levels[l], content, options_.border_size, &peaks[l]);
+      if (filter_active_) {
+        const double sigma =
+            peak_filter_.min_contrast_noise_ratio > 0 ? EstimateNoiseSigma(levels[l].image) : 0;
+        FilterPeaks(levels[l].image, smap, sigma, peak_filter_, &peaks[l]);
+      }
       // Refined first, so the mask sees the position the keypoint gets.
       if (options_.subpixel_refinement && options_.subpixel_method == "soft_argmax")
         RefinePeaksSoftArgmax(smap, options_.subpixel_window, &peaks[l]);
@@ -133,6 +144,7 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
         RefinePeaks(smap, &peaks[l]);
       if (!mask.empty()) FilterMasked(levels[l], mask, &peaks[l]);
     }
+    if (options_.min_score_ratio > 0) DropWeakPeaks(options_.min_score_ratio, &peaks);
     // Each budget's selection (quotas depend on the budget), as peak indices per level.
     // Positions in the base level's pixels (the network input's), where the radius is set.
     const size_t base = BaseIndex(levels);
@@ -310,6 +322,43 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     return base;
   }
 
+  // The base level's content rectangle in original pixels, or an empty one when the image
+  // has no dark edge bands (then the level borders alone apply).
+  static cv::Rect2d FrameContent(const Level& base) {
+    const cv::Rect r = ContentRect(base.image, HDDNetExtractionOptions::kFrameDarkLevel);
+    if (r == cv::Rect(0, 0, base.image.cols, base.image.rows)) return {};
+    if (r.empty()) return {0, 0, 1e-9, 1e-9};  // dark everywhere: nothing inside
+    return {r.x * base.sx, r.y * base.sy, r.width * base.sx, r.height * base.sy};
+  }
+
+  // Drops the peaks within `border` level pixels of a side of `content` (original pixels)
+  // that is inside the image: a frame's inner edge is the networks' image edge.
+  static void KeepInsideFrame(const Level& level, const cv::Rect2d& content, int border,
+                              std::vector<ScorePeak>* peaks) {
+    const double x0 = content.x / level.sx, x1 = content.br().x / level.sx;
+    const double y0 = content.y / level.sy, y1 = content.br().y / level.sy;
+    peaks->erase(std::remove_if(peaks->begin(), peaks->end(),
+                                [&](const ScorePeak& p) {
+                                  return p.x + 0.5 < x0 + border || p.x + 0.5 > x1 - border ||
+                                         p.y + 0.5 < y0 + border || p.y + 0.5 > y1 - border;
+                                }),
+                 peaks->end());
+  }
+
+  // Keeps the peaks whose score is at least `ratio` x the best peak score over all levels
+  // (one floor for the image, so that a weak image keeps its best and a level of weak
+  // peaks does not fill its quota).
+  static void DropWeakPeaks(double ratio, std::vector<std::vector<ScorePeak>>* peaks) {
+    float best = 0;
+    for (const auto& level : *peaks)
+      if (!level.empty()) best = std::max(best, level.front().score);  // sorted by score
+    const float floor = static_cast<float>(ratio * best);
+    for (auto& level : *peaks)
+      level.erase(std::remove_if(level.begin(), level.end(),
+                                 [&](const ScorePeak& p) { return p.score < floor; }),
+                  level.end());
+  }
+
   // No keypoints where the original-resolution mask is 0.
   static void FilterMasked(const Level& level, const cv::Mat& mask, std::vector<ScorePeak>* peaks) {
     std::vector<ScorePeak> kept;
@@ -323,6 +372,9 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
   }
 
   HDDNetExtractionOptions options_;
+  PeakFilterOptions peak_filter_ = options_.PeakFilter();
+  bool filter_active_ = peak_filter_.min_contrast > 0 ||
+                        peak_filter_.min_contrast_noise_ratio > 0 || peak_filter_.edge_ratio > 0;
   nets::ModelFileInfo info_;
   nets::HDDNet model_{nullptr};
   torch::Device device_{torch::kCPU};

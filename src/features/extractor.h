@@ -13,6 +13,7 @@ namespace hddnet {
 namespace nets {
 struct ModelFileInfo;
 }
+struct PeakFilterOptions;
 
 struct HDDNetExtractionOptions {
   // Keep at most this many keypoints (strongest first).
@@ -61,6 +62,14 @@ struct HDDNetExtractionOptions {
   // whole levels.
   int64_t strip_pixels = 1 << 19;
   int nms_size = 15;     // odd, window side in pixels of each level
+  // Size-aware NMS: the window is nms_size where the network input's longer side is
+  // nms_reference_size pixels or more, and shrinks in proportion below it (odd, at least
+  // kMinNmsSize), so a small image (640x480: 7) is not capped at a density that a 1600 px
+  // image's budget needs. 0: nms_size at every size (the release). EffectiveNmsSize.
+  int nms_reference_size = 0;
+  static constexpr int kMinNmsSize = 5;
+  // The window for an image whose network input has this longer side.
+  int EffectiveNmsSize(int input_longer_side) const;
   // Level l's share of the budget is proportional to area_l^level_quota_exponent: 1 is
   // the release (half of the points on the finest level), 0 an equal share per level,
   // in between favours coarser (larger-scale) keypoints less strongly. Measured on
@@ -73,13 +82,34 @@ struct HDDNetExtractionOptions {
   // and ETH (models/README.md, "Keypoints across levels").
   double cross_level_radius = 0.0;
   int border_size = 15;  // pixels of each level's border without keypoints
+  // Keypoints only where there is signal (keypoint_selection.h, PeakFilterOptions), so
+  // max_num_features is an upper bound: on an object against a plain or black background
+  // the top-N peaks are otherwise mostly the background's (the detector's score is
+  // normalised locally) and their descriptors match across unrelated views. A peak is
+  // kept when the level image's standard deviation over the nms_size window around it is
+  // at least max(min_contrast, min_contrast_noise_ratio x the level's noise sigma) (the
+  // image in [0, 1], divided by its maximum), when it passes SIFT's edge test on the
+  // score's Hessian with ratio edge_ratio, and when its score is at least min_score_ratio
+  // x the image's best peak score. 0 switches a test off (all 0: the release). Measured
+  // on Oxford-affine, ETH and templeRing (README, "Keypoints only where there is signal").
+  double min_contrast = 0.01;
+  double min_contrast_noise_ratio = 0.0;
+  double edge_ratio = 10.0;  // SIFT's (Lowe 2004; COLMAP's edge_threshold)
+  double min_score_ratio = 0.0;
+  // Dark bands along the image's edges (letterboxes, black frames; keypoint_selection.h
+  // ContentRect: every pixel at most kFrameDarkLevel of the image's maximum) count as
+  // outside the image: border_size applies from their inner edge, where the networks
+  // respond as along the image's own edge. Off: the release.
+  bool frame_border = true;
+  static constexpr float kFrameDarkLevel = 0.07f;  // catches video black (16 of 255)
   // Refuse models with random weights unless this is set (tests, smoke runs).
   bool allow_untrained_model = false;
 
   // Named schemes, applied over the network resolution, pyramid, description,
   // precision and cross-level options:
   //   "default": the defaults above;
-  //   "release": the authors' extraction (1 level up, descriptor on each level, fp32);
+  //   "release": the authors' extraction (1 level up, descriptor on each level, fp32,
+  //              none of the selection's contrast, edge, score and frame tests);
   //   "fast":    the default on images downscaled to 896 px (max_image_size 896);
   //   "sfm":     the default with cross_level_radius 2 (for reconstruction).
   // Other options keep their values. Throws Error naming the known presets.
@@ -87,6 +117,8 @@ struct HDDNetExtractionOptions {
   static std::vector<std::string> PresetNames();
 
   void Check() const;  // throws Error naming the bad option
+  // The per-level peak tests above (keypoint_selection.h).
+  PeakFilterOptions PeakFilter() const;
   // Canonical text of the options that change the features (for resume checks).
   std::string FeatureAffectingText() const;
   // The pyramid and description scheme in words, for logs and reports.

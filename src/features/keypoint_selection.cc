@@ -74,6 +74,108 @@ void RefinePeaksSoftArgmax(const cv::Mat& score, int window, std::vector<ScorePe
   }
 }
 
+double EstimateNoiseSigma(const cv::Mat& image) {
+  HDDNET_CHECK(image.type() == CV_32FC1, "EstimateNoiseSigma: image must be CV_32FC1");
+  if (image.rows < 3 || image.cols < 3) return 0;
+  const cv::Mat kernel = (cv::Mat_<float>(3, 3) << 1, -2, 1, -2, 4, -2, 1, -2, 1);
+  cv::Mat response;
+  cv::filter2D(image, response, CV_32F, kernel);
+  // Interior only: the border's reflected pixels are not noise.
+  cv::Mat inner = cv::abs(response(cv::Rect(1, 1, image.cols - 2, image.rows - 2)));
+  std::vector<float> v(inner.begin<float>(), inner.end<float>());
+  auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return 1.4826 * static_cast<double>(*mid) / 6.0;
+}
+
+void PeakFilterOptions::Check() const {
+  HDDNET_CHECK(min_contrast >= 0 && min_contrast < 1,
+               "--HDDNetExtraction.min_contrast must be in [0, 1)");
+  HDDNET_CHECK(min_contrast_noise_ratio >= 0,
+               "--HDDNetExtraction.min_contrast_noise_ratio must be >= 0");
+  HDDNET_CHECK(window >= 3 && window % 2 == 1, "the contrast window must be odd and >= 3");
+  HDDNET_CHECK(edge_ratio == 0 || edge_ratio >= 1,
+               "--HDDNetExtraction.edge_ratio must be 0 (off) or >= 1");
+}
+
+PeakFilterCounts FilterPeaks(const cv::Mat& image, const cv::Mat& score, double noise_sigma,
+                             const PeakFilterOptions& options, std::vector<ScorePeak>* peaks) {
+  HDDNET_CHECK(image.type() == CV_32FC1 && score.type() == CV_32FC1 &&
+                   image.size() == score.size(),
+               "FilterPeaks: image and score must be CV_32FC1 maps of one size");
+  const double floor = std::max(options.min_contrast, options.min_contrast_noise_ratio * noise_sigma);
+  const int r = options.window / 2;
+  const double r_edge = options.edge_ratio;
+  const double max_edge_measure = r_edge > 0 ? (r_edge + 1) * (r_edge + 1) / r_edge : 0;
+  PeakFilterCounts counts;
+  std::vector<ScorePeak> kept;
+  kept.reserve(peaks->size());
+  for (const ScorePeak& p : *peaks) {
+    if (floor > 0) {
+      double sum = 0, sum2 = 0;
+      int n = 0;
+      for (int y = std::max(0, p.y - r); y <= std::min(image.rows - 1, p.y + r); ++y) {
+        const float* row = image.ptr<float>(y);
+        for (int x = std::max(0, p.x - r); x <= std::min(image.cols - 1, p.x + r); ++x) {
+          sum += row[x];
+          sum2 += static_cast<double>(row[x]) * row[x];
+          ++n;
+        }
+      }
+      const double mean = sum / n;
+      const double std_dev = std::sqrt(std::max(0.0, sum2 / n - mean * mean));
+      if (!(std_dev >= floor)) {
+        ++counts.low_contrast;
+        continue;
+      }
+    }
+    if (r_edge > 0) {
+      // A peak on the map's edge has no centred Hessian: kept (the border removes it).
+      if (p.x >= 1 && p.y >= 1 && p.x < score.cols - 1 && p.y < score.rows - 1) {
+        auto s = [&](int dx, int dy) {
+          return static_cast<double>(score.at<float>(p.y + dy, p.x + dx));
+        };
+        const double hxx = s(1, 0) - 2 * s(0, 0) + s(-1, 0);
+        const double hyy = s(0, 1) - 2 * s(0, 0) + s(0, -1);
+        const double hxy = 0.25 * (s(1, 1) - s(1, -1) - s(-1, 1) + s(-1, -1));
+        const double tr = hxx + hyy, det = hxx * hyy - hxy * hxy;
+        if (!(tr < 0 && det > 0 && tr * tr / det < max_edge_measure)) {
+          ++counts.edge;
+          continue;
+        }
+      }
+    }
+    kept.push_back(p);
+  }
+  peaks->swap(kept);
+  return counts;
+}
+
+cv::Rect ContentRect(const cv::Mat& image, float dark, int min_band) {
+  HDDNET_CHECK(image.type() == CV_32FC1, "ContentRect: image must be CV_32FC1");
+  auto row_dark = [&](int y) {
+    const float* r = image.ptr<float>(y);
+    return std::all_of(r, r + image.cols, [&](float v) { return v <= dark; });
+  };
+  auto col_dark = [&](int x, int y0, int y1) {
+    for (int y = y0; y < y1; ++y)
+      if (image.at<float>(y, x) > dark) return false;
+    return true;
+  };
+  int y0 = 0, y1 = image.rows;
+  while (y0 < y1 && row_dark(y0)) ++y0;
+  if (y0 == y1) return {};
+  while (y1 > y0 && row_dark(y1 - 1)) --y1;
+  int x0 = 0, x1 = image.cols;
+  while (x0 < x1 && col_dark(x0, y0, y1)) ++x0;
+  while (x1 > x0 && col_dark(x1 - 1, y0, y1)) --x1;
+  if (y0 < min_band) y0 = 0;
+  if (image.rows - y1 < min_band) y1 = image.rows;
+  if (x0 < min_band) x0 = 0;
+  if (image.cols - x1 < min_band) x1 = image.cols;
+  return {x0, y0, x1 - x0, y1 - y0};
+}
+
 std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas,
                                 double exponent) {
   std::vector<double> w;

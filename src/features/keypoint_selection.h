@@ -34,6 +34,51 @@ void RefinePeaks(const cv::Mat& score, std::vector<ScorePeak>* peaks);
 // outside the map are left out; offsets stay within half the window. `window` odd, >= 3.
 void RefinePeaksSoftArgmax(const cv::Mat& score, int window, std::vector<ScorePeak>* peaks);
 
+// Robust estimate of the standard deviation of an image's additive noise: the median
+// absolute response of Immerkaer's operator [1 -2 1; -2 4 -2; 1 -2 1] (which cancels
+// linear intensity ramps; its response to white noise has 6 sigma), scaled by 1.4826 for
+// a Gaussian. The median keeps texture out while it covers less than half the image; a
+// clean or constant image gives 0.
+double EstimateNoiseSigma(const cv::Mat& image);
+
+// The tests a score peak must pass to become a keypoint, so that a budget of N is an
+// upper bound and not a quota filled from the background: a learned detector's score is
+// normalised locally (Key.Net's LocalNorm), so a flat or black region still has maxima,
+// and a constant one ties everywhere.
+struct PeakFilterOptions {
+  // The level image's standard deviation over window x window pixels around the peak
+  // must reach max(min_contrast, min_contrast_noise_ratio x the level's noise sigma):
+  // the image values are in [0, 1] (divided by the image's maximum), like SIFT's
+  // contrast threshold an absolute floor, and the noise-relative one for noisy sensors.
+  double min_contrast = 0;
+  double min_contrast_noise_ratio = 0;
+  int window = 15;
+  // SIFT's edge test on the score map: tr(H)^2 / det(H) of the 3x3 Hessian at the peak
+  // must stay below (r + 1)^2 / r, and H be negative definite. A ridge of the score (along
+  // an image edge, a frame, or the band where the networks' padding responds) fails it.
+  // 0 = off.
+  double edge_ratio = 0;
+  void Check() const;
+};
+
+struct PeakFilterCounts {
+  int low_contrast = 0, edge = 0;
+};
+
+// Removes the peaks of `score` (a map of the same size as `image`, both CV_32FC1) that
+// fail the tests above; the order of the others is kept. noise_sigma: the level's
+// (EstimateNoiseSigma), used only with min_contrast_noise_ratio > 0.
+PeakFilterCounts FilterPeaks(const cv::Mat& image, const cv::Mat& score, double noise_sigma,
+                             const PeakFilterOptions& options, std::vector<ScorePeak>* peaks);
+
+// The image inside the dark bands along its edges (letterboxes, black frames, a black
+// background that reaches the edge): the edge rows and columns whose pixels are all at
+// most `dark` are peeled off, each side until a brighter pixel. The networks take such a
+// band for their zero padding and respond along its inner edge as they do along the
+// image's own, so the extractor applies its border there too. Bands narrower than
+// min_band pixels are ignored; an image dark everywhere gives an empty rectangle.
+cv::Rect ContentRect(const cv::Mat& image, float dark, int min_band = 2);
+
 // quota_l = floor(num_points * w_l / sum(w)), w_l = area_l^exponent (1: the release's
 // quotas proportional to area; 0: equal quotas).
 std::vector<int> PointsPerLevel(int num_points, const std::vector<double>& level_areas,

@@ -374,8 +374,16 @@ TEST(ExtractionOptions, PresetsSetTheSchemeOnly) {
   EXPECT_TRUE(o.describe_each_level);
   EXPECT_EQ(o.precision, "fp32");
   EXPECT_EQ(o.max_num_features, 500);  // not a scheme option: kept
+  // The authors' selection: none of the contrast, edge, score and frame tests.
+  EXPECT_EQ(o.min_contrast, 0.0);
+  EXPECT_EQ(o.edge_ratio, 0.0);
+  EXPECT_EQ(o.min_score_ratio, 0.0);
+  EXPECT_FALSE(o.frame_border);
   o.max_image_size = 3000;  // a preset option: reset by the next preset
   o.ApplyPreset("fast");
+  EXPECT_EQ(o.min_contrast, HDDNetExtractionOptions().min_contrast);
+  EXPECT_EQ(o.edge_ratio, HDDNetExtractionOptions().edge_ratio);
+  EXPECT_TRUE(o.frame_border);
   EXPECT_EQ(o.num_levels_up, 0);
   EXPECT_TRUE(o.describe_each_level);
   EXPECT_EQ(o.max_image_size, 896);
@@ -466,6 +474,106 @@ TEST(Extractor, ExtremeImagesGiveSaneOrEmptyFeatures) {
     EXPECT_TRUE(kps.empty()) << kps.size() << " keypoints on " << images[i].first;
     EXPECT_EQ(desc.cols(), ex->descriptor_dim());
   }
+}
+
+// An object on a black background (a turntable capture): with the selection's tests off
+// the top-N peaks fill the budget from the black (the detector's score is normalised
+// locally, and a constant region ties everywhere); with the default tests every keypoint
+// lies on the object, and fewer than the budget come back.
+TEST(Extractor, NoKeypointsOnABlackBackground) {
+  const std::string model = FindDefaultModelFile(nets::kDefaultModelFileName);
+  if (model.empty()) GTEST_SKIP() << "no shipped model";
+  cv::Mat image = cv::Mat::zeros(360, 480, CV_32FC1);
+  const cv::Rect object(180, 120, 120, 120);
+  cv::Mat patch = image(object);
+  cv::RNG(11).fill(patch, cv::RNG::UNIFORM, 0.2, 1.0);
+  cv::GaussianBlur(patch, patch, cv::Size(0, 0), 1.5);
+  HDDNetExtractionOptions o;
+  o.model_path = model;
+  o.num_threads = 2;
+  o.max_num_features = 2000;
+  // Outside the object by more than the contrast window's reach on the coarsest level
+  // that holds keypoints.
+  auto on_background = [&](const FeatureKeypoints& kps) {
+    int n = 0;
+    for (const auto& k : kps) {
+      const double reach = 0.5 * o.nms_size * k.scale + 1;
+      if (k.x < object.x - reach || k.x > object.br().x + reach || k.y < object.y - reach ||
+          k.y > object.br().y + reach)
+        ++n;
+    }
+    return n;
+  };
+  FeatureKeypoints kps;
+  FeatureDescriptors desc;
+  FeatureExtractor::Create(o)->Extract(image, cv::Mat(), &kps, &desc);
+  EXPECT_GT(kps.size(), 20u);
+  EXPECT_LT(kps.size(), 2000u);
+  EXPECT_EQ(on_background(kps), 0) << "of " << kps.size();
+  // The black reaches every edge, so frame_border alone keeps the keypoints inside the
+  // object's box; the contrast test must do it without.
+  HDDNetExtractionOptions no_frame = o;
+  no_frame.frame_border = false;
+  FeatureExtractor::Create(no_frame)->Extract(image, cv::Mat(), &kps, &desc);
+  EXPECT_GT(kps.size(), 20u);
+  EXPECT_EQ(on_background(kps), 0) << "of " << kps.size();
+  HDDNetExtractionOptions off = no_frame;
+  off.min_contrast = off.min_contrast_noise_ratio = off.edge_ratio = off.min_score_ratio = 0;
+  FeatureExtractor::Create(off)->Extract(image, cv::Mat(), &kps, &desc);
+  EXPECT_GT(on_background(kps), static_cast<int>(kps.size()) / 4) << "of " << kps.size();
+}
+
+// A letterboxed image: the networks respond along the black bands' inner edges as along
+// the image's own edges. With frame_border every keypoint keeps border_size level pixels
+// from them; without it, a row of keypoints lines them.
+TEST(Extractor, FrameBorderKeepsKeypointsOffLetterboxEdges) {
+  const std::string model = FindDefaultModelFile(nets::kDefaultModelFileName);
+  if (model.empty()) GTEST_SKIP() << "no shipped model";
+  cv::Mat image = cv::Mat::zeros(360, 480, CV_32FC1);
+  const cv::Rect content(0, 60, 480, 240);
+  cv::Mat inside = image(content);
+  cv::RNG(13).fill(inside, cv::RNG::UNIFORM, 0.1, 1.0);
+  cv::GaussianBlur(inside, inside, cv::Size(0, 0), 2.0);
+  HDDNetExtractionOptions o;
+  o.model_path = model;
+  o.num_threads = 2;
+  o.max_num_features = 1000;
+  o.frame_border = true;
+  auto near_band = [&](const FeatureKeypoints& kps) {
+    int n = 0;
+    for (const auto& k : kps) {
+      // Sub-pixel refinement moves a keypoint by up to half a level pixel.
+      const double margin = (o.border_size - 0.5) * k.scale - 0.5;
+      if (k.y < content.y + margin || k.y > content.br().y - margin) ++n;
+    }
+    return n;
+  };
+  FeatureKeypoints kps;
+  FeatureDescriptors desc;
+  FeatureExtractor::Create(o)->Extract(image, cv::Mat(), &kps, &desc);
+  EXPECT_GT(kps.size(), 200u);
+  EXPECT_EQ(near_band(kps), 0) << "of " << kps.size();
+  o.frame_border = false;
+  FeatureExtractor::Create(o)->Extract(image, cv::Mat(), &kps, &desc);
+  EXPECT_GT(near_band(kps), 10) << "of " << kps.size();
+}
+
+TEST(ExtractionOptions, SizeAwareNmsWindow) {
+  HDDNetExtractionOptions o;
+  o.nms_size = 15;
+  o.nms_reference_size = 0;  // fixed
+  EXPECT_EQ(o.EffectiveNmsSize(640), 15);
+  o.nms_reference_size = 1600;
+  EXPECT_EQ(o.EffectiveNmsSize(3000), 15);
+  EXPECT_EQ(o.EffectiveNmsSize(1600), 15);
+  EXPECT_EQ(o.EffectiveNmsSize(1500), 15);  // 14.06
+  EXPECT_EQ(o.EffectiveNmsSize(1000), 9);   // 9.4
+  EXPECT_EQ(o.EffectiveNmsSize(640), 7);    // 6.0
+  EXPECT_EQ(o.EffectiveNmsSize(200), 5);    // 1.9: at least kMinNmsSize
+  o.nms_size = 3;                           // never above nms_size
+  EXPECT_EQ(o.EffectiveNmsSize(200), 3);
+  o.nms_reference_size = -1;
+  EXPECT_THROW(o.Check(), Error);
 }
 
 TEST(ExtractionOptions, CheckNamesTheOption) {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <opencv2/core.hpp>
 
 #include "util/error.h"
 
@@ -101,6 +102,122 @@ TEST(RefinePeaks, FlatRidgeAndEdgePeaksStayPut) {
   p = {{5, 0, 1.f}};
   RefinePeaks(edge, &p);
   EXPECT_EQ(p[0].dx, 0.f);
+}
+
+TEST(EstimateNoiseSigma, GaussianNoiseOnARampAndCleanImages) {
+  cv::Mat ramp(200, 240, CV_32FC1);
+  for (int y = 0; y < ramp.rows; ++y)
+    for (int x = 0; x < ramp.cols; ++x) ramp.at<float>(y, x) = 0.2f + 0.002f * x + 0.001f * y;
+  // A linear ramp and a constant image have no noise.
+  EXPECT_NEAR(EstimateNoiseSigma(ramp), 0.0, 1e-6);
+  EXPECT_EQ(EstimateNoiseSigma(cv::Mat(50, 50, CV_32FC1, cv::Scalar(0.3))), 0.0);
+  cv::RNG rng(3);
+  for (const double sigma : {0.005, 0.02, 0.05}) {
+    cv::Mat noise(200, 240, CV_32FC1);
+    rng.fill(noise, cv::RNG::NORMAL, 0.0, sigma);
+    EXPECT_NEAR(EstimateNoiseSigma(ramp + noise), sigma, 0.08 * sigma) << sigma;
+    // Texture on a sixth of the image (a strong checkerboard, whose edges touch 3/4 of
+    // its pixels) moves the median by less than a quarter.
+    cv::Mat textured = ramp + noise;
+    for (int y = 0; y < textured.rows; ++y)
+      for (int x = 0; x < textured.cols / 6; ++x)
+        if (((x / 4) + (y / 4)) % 2) textured.at<float>(y, x) += 0.5f;
+    EXPECT_NEAR(EstimateNoiseSigma(textured), sigma, 0.25 * sigma) << sigma;
+  }
+  EXPECT_EQ(EstimateNoiseSigma(cv::Mat(2, 2, CV_32FC1, cv::Scalar(0.5))), 0.0);
+}
+
+// An image that is black on its left half and textured on its right, with a score map
+// that has a peak in each half: the contrast floor drops the black half's.
+TEST(FilterPeaks, ContrastFloorDropsPeaksOnFlatRegions) {
+  cv::Mat image = cv::Mat::zeros(64, 128, CV_32FC1);
+  cv::Mat right = image(cv::Rect(64, 0, 64, 64));
+  cv::RNG(5).fill(right, cv::RNG::UNIFORM, 0.0, 1.0);
+  cv::Mat score(64, 128, CV_32FC1);
+  for (int y = 0; y < 64; ++y)
+    for (int x = 0; x < 128; ++x) {
+      const double d1 = std::hypot(x - 30, y - 30), d2 = std::hypot(x - 96, y - 30);
+      score.at<float>(y, x) = static_cast<float>(std::exp(-d1 * d1 / 8) + std::exp(-d2 * d2 / 8));
+    }
+  const std::vector<ScorePeak> all{{30, 30, 1.f}, {96, 30, 1.f}};
+  PeakFilterOptions o;
+  o.window = 15;
+  std::vector<ScorePeak> p = all;
+  // All tests off: nothing removed.
+  PeakFilterCounts c = FilterPeaks(image, score, 0.0, o, &p);
+  EXPECT_EQ(p.size(), 2u);
+  o.min_contrast = 0.01;
+  c = FilterPeaks(image, score, 0.0, o, &p);
+  ASSERT_EQ(p.size(), 1u);
+  EXPECT_EQ(p[0].x, 96);
+  EXPECT_EQ(c.low_contrast, 1);
+  // The noise-relative floor: uniform noise in [0, 1] has a std of 0.29, so a floor of
+  // 10 x a noise sigma of 0.05 (0.5) removes the textured peak too.
+  p = all;
+  o.min_contrast = 0;
+  o.min_contrast_noise_ratio = 10;
+  c = FilterPeaks(image, score, 0.05, o, &p);
+  EXPECT_TRUE(p.empty());
+  EXPECT_EQ(c.low_contrast, 2);
+  p = all;
+  o.min_contrast_noise_ratio = 2;
+  FilterPeaks(image, score, 0.05, o, &p);
+  EXPECT_EQ(p.size(), 1u);
+}
+
+// SIFT's edge test on the score: a round blob passes, a ridge (the score along an edge)
+// and a plateau fail, an elongated blob passes up to its curvature ratio.
+TEST(FilterPeaks, EdgeTestDropsRidgesAndPlateaus) {
+  auto make = [](double ax, double ay) {
+    cv::Mat s(41, 41, CV_32FC1);
+    for (int y = 0; y < 41; ++y)
+      for (int x = 0; x < 41; ++x)
+        s.at<float>(y, x) = static_cast<float>(10 - ax * (x - 20) * (x - 20) - ay * (y - 20) * (y - 20));
+    return s;
+  };
+  const cv::Mat image = [] {
+    cv::Mat m(41, 41, CV_32FC1);
+    cv::RNG(1).fill(m, cv::RNG::UNIFORM, 0.0, 1.0);
+    return m;
+  }();
+  PeakFilterOptions o;
+  o.edge_ratio = 10;
+  auto kept = [&](const cv::Mat& score) {
+    std::vector<ScorePeak> p{{20, 20, 10.f}};
+    FilterPeaks(image, score, 0.0, o, &p);
+    return p.size() == 1;
+  };
+  EXPECT_TRUE(kept(make(1, 1)));
+  EXPECT_TRUE(kept(make(1, 0.2)));     // curvature ratio 5 < 10
+  EXPECT_FALSE(kept(make(1, 0.05)));   // ratio 20
+  EXPECT_FALSE(kept(make(1, 0)));      // a ridge
+  EXPECT_FALSE(kept(cv::Mat(41, 41, CV_32FC1, cv::Scalar(3.f))));  // a plateau
+  EXPECT_FALSE(kept(make(-1, -1)));    // a minimum
+  o.edge_ratio = 30;
+  EXPECT_TRUE(kept(make(1, 0.05)));
+  o.edge_ratio = 0.5;
+  EXPECT_THROW(o.Check(), Error);
+}
+
+TEST(ContentRect, PeelsDarkEdgeBandsOnly) {
+  cv::Mat image(100, 160, CV_32FC1);
+  cv::RNG(2).fill(image, cv::RNG::UNIFORM, 0.2, 1.0);
+  EXPECT_EQ(ContentRect(image, 0.07f), cv::Rect(0, 0, 160, 100));
+  // A letterbox (12 rows top, 10 bottom) and a 20-column frame on the left, with video
+  // black (16 of 255) and a dark pixel inside the content that must not matter.
+  image.rowRange(0, 12).setTo(16.0 / 255);
+  image.rowRange(90, 100).setTo(0);
+  image.colRange(0, 20).setTo(0);
+  image.at<float>(50, 80) = 0;
+  EXPECT_EQ(ContentRect(image, 0.07f), cv::Rect(20, 12, 140, 78));
+  // A band of one pixel is ignored (min_band 2), one bright pixel in a band ends it there.
+  cv::Mat thin(100, 160, CV_32FC1);
+  cv::RNG(3).fill(thin, cv::RNG::UNIFORM, 0.2, 1.0);
+  thin.row(0).setTo(0);
+  thin.colRange(150, 160).setTo(0);
+  thin.at<float>(40, 155) = 0.5f;
+  EXPECT_EQ(ContentRect(thin, 0.07f), cv::Rect(0, 0, 156, 100));
+  EXPECT_TRUE(ContentRect(cv::Mat::zeros(30, 30, CV_32FC1), 0.07f).empty());
 }
 
 // M-SIP's index-proposal weights exp(S / S_peak) - 1: a left neighbour at half the peak
