@@ -372,15 +372,7 @@ class Extraction {
                 double seconds, double elapsed) {
     const double rate = done / std::max(elapsed, 1e-9);
     log_ << "[" << done << "/" << total << "] " << name << ": ";
-    if (num_keypoints == 0) {
-      log_ << "0 keypoints (no peak passes the contrast, edge and border tests: a blank, "
-              "constant or flat image)";
-    } else if (num_keypoints > 0 && num_keypoints < o_.extraction.max_num_features) {
-      // max_num_features is an upper bound, not a quota filled from the background (and
-      // the per-level quotas round down by a few).
-      log_ << num_keypoints << " keypoints (of " << o_.extraction.max_num_features
-           << " at most)";
-    } else if (num_keypoints > 0) {
+    if (num_keypoints >= 0) {
       log_ << num_keypoints << " keypoints";
     } else {
       log_ << "failed";
@@ -389,6 +381,11 @@ class Extraction {
          << " images/s, " << FormatDuration(elapsed) << " elapsed, "
          << FormatDuration((total - done) / std::max(rate, 1e-9)) << " left" << std::endl
          << std::defaultfloat;
+    // max_num_features is an upper bound: an image without detail gets none, which is
+    // not an error (the line format above stays as scripts parse it).
+    if (num_keypoints == 0)
+      log_ << "  " << name << ": no keypoints: no peak passes the contrast, edge and border "
+           << "tests (a blank, constant or flat image)" << std::endl;
   }
 
   const FeatureExtractionOptions& o_;

@@ -282,5 +282,27 @@ TEST_F(FeatureExtractionTest, MaskedPixelsGetNoKeypoints) {
   }
 }
 
+// An all-black and an all-white image (a lens cap, an overexposed frame) have nothing to
+// detect: zero keypoints, a line naming each, and a complete run, not an error.
+TEST_F(FeatureExtractionTest, BlankImagesGetZeroKeypointsAndALogLine) {
+  cv::imwrite((root_ / "images" / "a" / "black.png").string(),
+              cv::Mat(96, 128, CV_8UC1, cv::Scalar(0)));
+  cv::imwrite((root_ / "images" / "b" / "white.png").string(),
+              cv::Mat(96, 128, CV_8UC1, cv::Scalar(255)));
+  const auto s = Run(o_);
+  EXPECT_TRUE(s.Complete()) << log_.str();
+  EXPECT_EQ(s.num_extracted, 6);
+  auto db = Database::Open(o_.database_path);
+  for (const char* name : {"a/black.png", "b/white.png"}) {
+    const auto img = db->ReadImageWithName(name);
+    ASSERT_TRUE(img.has_value()) << name;
+    EXPECT_TRUE(db->ReadKeypoints(img->image_id).empty()) << name;
+    EXPECT_TRUE(db->ExistsKeypoints(img->image_id)) << name;  // written: resume skips it
+    EXPECT_NE(log_.str().find(std::string(name) + ": no keypoints"), std::string::npos)
+        << log_.str();
+  }
+  EXPECT_GT(db->ReadKeypoints(db->ReadImageWithName("a/img0.png")->image_id).size(), 10u);
+}
+
 }  // namespace
 }  // namespace hddnet
