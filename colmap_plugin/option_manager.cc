@@ -82,10 +82,11 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
   extraction_preset_ = FindOptionValue(argc, argv, "HDDNetExtraction.preset", "default");
   e->ApplyPreset(extraction_preset_);
   Add("HDDNetExtraction.preset", &extraction_preset_,
-      "default | release (the authors' pyramid, 1 level up, fp32) | fast (the default "
-      "at max_image_size 896) | sfm (the default with cross_level_radius 2, for "
-      "reconstruction): sets max_image_size, the pyramid, describe_each_level, precision "
-      "and cross_level_radius");
+      "default | release (the authors' pyramid, 1 level up, fp32, and their selection: "
+      "a fixed NMS window, no contrast, edge or frame test) | fast (the default at "
+      "max_image_size 896) | sfm (the default with cross_level_radius 2, for "
+      "reconstruction): sets max_image_size, the pyramid, describe_each_level, precision, "
+      "cross_level_radius and the selection's tests");
   Add("HDDNetExtraction.max_num_features", &e->max_num_features, "keypoints per image");
   Add("HDDNetExtraction.max_image_size", &e->max_image_size,
       "longer side for the networks; larger images are downscaled");

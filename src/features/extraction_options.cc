@@ -81,6 +81,7 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
   describe_each_level = d.describe_each_level;
   precision = d.precision;
   cross_level_radius = d.cross_level_radius;
+  nms_reference_size = d.nms_reference_size;
   min_contrast = d.min_contrast;
   min_contrast_noise_ratio = d.min_contrast_noise_ratio;
   edge_ratio = d.edge_ratio;
@@ -92,6 +93,7 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
     precision = "fp32";
     min_contrast = min_contrast_noise_ratio = edge_ratio = min_score_ratio = 0;
     frame_border = false;
+    nms_reference_size = 0;
   } else if (name == "fast") {
     // 0.31x the pixels of a 1600 px image: 0.90-0.96x COLMAP SIFT's time there, where
     // 1024 took 1.10-1.17x (bench/results/extraction-2026-12-18.md). One descriptor pass

@@ -66,7 +66,9 @@ struct HDDNetExtractionOptions {
   // nms_reference_size pixels or more, and shrinks in proportion below it (odd, at least
   // kMinNmsSize), so a small image (640x480: 7) is not capped at a density that a 1600 px
   // image's budget needs. 0: nms_size at every size (the release). EffectiveNmsSize.
-  int nms_reference_size = 0;
+  // Measured on Oxford-affine (765-1000 px: windows 7-9; every group's MMA@3 up) and
+  // templeRing (README, "Keypoints only where there is signal").
+  int nms_reference_size = 1600;
   static constexpr int kMinNmsSize = 5;
   // The window for an image whose network input has this longer side.
   int EffectiveNmsSize(int input_longer_side) const;
@@ -109,7 +111,8 @@ struct HDDNetExtractionOptions {
   // precision and cross-level options:
   //   "default": the defaults above;
   //   "release": the authors' extraction (1 level up, descriptor on each level, fp32,
-  //              none of the selection's contrast, edge, score and frame tests);
+  //              none of the selection's contrast, edge, score and frame tests, and a
+  //              fixed NMS window);
   //   "fast":    the default on images downscaled to 896 px (max_image_size 896);
   //   "sfm":     the default with cross_level_radius 2 (for reconstruction).
   // Other options keep their values. Throws Error naming the known presets.

@@ -379,11 +379,13 @@ TEST(ExtractionOptions, PresetsSetTheSchemeOnly) {
   EXPECT_EQ(o.edge_ratio, 0.0);
   EXPECT_EQ(o.min_score_ratio, 0.0);
   EXPECT_FALSE(o.frame_border);
+  EXPECT_EQ(o.nms_reference_size, 0);
   o.max_image_size = 3000;  // a preset option: reset by the next preset
   o.ApplyPreset("fast");
   EXPECT_EQ(o.min_contrast, HDDNetExtractionOptions().min_contrast);
   EXPECT_EQ(o.edge_ratio, HDDNetExtractionOptions().edge_ratio);
   EXPECT_TRUE(o.frame_border);
+  EXPECT_EQ(o.nms_reference_size, HDDNetExtractionOptions().nms_reference_size);
   EXPECT_EQ(o.num_levels_up, 0);
   EXPECT_TRUE(o.describe_each_level);
   EXPECT_EQ(o.max_image_size, 896);
