@@ -107,6 +107,18 @@ int RunModelAnalyzerCommand(int argc, char** argv) {
                 << e.scene_size << ")\n"
                 << "Median rotation error: " << e.median_rotation_error_deg << " deg\n";
       json += ",\n  \"pose_errors\": " + PoseErrorsToJson(e, 4);
+      // Image by image: the self-calibrated camera beside the pose errors.
+      const std::vector<ImageCameraErrors> cams = PerImageCameras(*model, &e);
+      std::cout << "Per image (camera model params; observations; position error, rotation "
+                   "error deg):\n";
+      for (const ImageCameraErrors& c : cams) {
+        std::cout << "  " << c.name << ": " << c.camera_model;
+        for (const double p : c.params) std::cout << " " << p;
+        std::cout << "; " << c.observations;
+        if (c.has_errors) std::cout << "; " << c.position_error << ", " << c.rotation_error_deg;
+        std::cout << "\n";
+      }
+      json += ",\n  \"per_image_cameras\": " + ImageCameraErrorsToJson(cams, 4);
     }
     if (!database_path.empty()) {
       const std::vector<ScaleBinErrors> bins =

@@ -7,6 +7,7 @@
 #include "database/database.h"
 #include "geometry/alignment.h"
 #include "image/camera_models.h"
+#include "sfm/model_analyzer.h"  // JsonString
 #include "util/error.h"
 
 namespace hddnet {
@@ -72,6 +73,53 @@ std::string ScaleBinErrorsToJson(const std::vector<ScaleBinErrors>& bins, int in
       << ", \"scale_max\": " << bins[i].scale_max << ", \"observations\": " << bins[i].observations
       << ", \"mean_px\": " << bins[i].mean_px << ", \"median_px\": " << bins[i].median_px << "}";
   o << (bins.empty() ? "" : "\n" + close) << "]";
+  return o.str();
+}
+
+std::vector<ImageCameraErrors> PerImageCameras(const Reconstruction& model,
+                                               const PoseErrors* errors) {
+  std::vector<ImageCameraErrors> out;
+  for (const auto& [image_id, image] : model.images) {
+    ImageCameraErrors e;
+    e.name = image.name;
+    const ModelCamera& camera = model.cameras.at(image.camera_id);
+    e.camera_model = CameraModelIdToName(camera.model_id);
+    e.params = camera.params;
+    for (const point3D_t id : image.point3D_ids) e.observations += id != kInvalidPoint3DId;
+    if (errors) {
+      const auto p = errors->position_errors.find(image.name);
+      const auto r = errors->rotation_errors_deg.find(image.name);
+      if (p != errors->position_errors.end() && r != errors->rotation_errors_deg.end()) {
+        e.has_errors = true;
+        e.position_error = p->second;
+        e.rotation_error_deg = r->second;
+      }
+    }
+    out.push_back(std::move(e));
+  }
+  std::sort(out.begin(), out.end(),
+            [](const ImageCameraErrors& a, const ImageCameraErrors& b) { return a.name < b.name; });
+  return out;
+}
+
+std::string ImageCameraErrorsToJson(const std::vector<ImageCameraErrors>& images, int indent) {
+  const std::string pad(indent, ' ');
+  const std::string close(indent >= 2 ? indent - 2 : 0, ' ');
+  std::ostringstream o;
+  o.precision(8);
+  o << "[";
+  for (size_t i = 0; i < images.size(); ++i) {
+    const ImageCameraErrors& e = images[i];
+    o << (i ? ",\n" : "\n") << pad << "{\"name\": " << JsonString(e.name)
+      << ", \"camera_model\": \"" << e.camera_model << "\", \"params\": [";
+    for (size_t k = 0; k < e.params.size(); ++k) o << (k ? ", " : "") << e.params[k];
+    o << "], \"observations\": " << e.observations;
+    if (e.has_errors)
+      o << ", \"position_error\": " << e.position_error
+        << ", \"rotation_error_deg\": " << e.rotation_error_deg;
+    o << "}";
+  }
+  o << (images.empty() ? "" : "\n" + close) << "]";
   return o.str();
 }
 

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "geometry/alignment.h"
 #include "localization/reconstruction.h"
 
 namespace hddnet {
@@ -34,5 +35,24 @@ std::map<std::string, std::vector<float>> ReadKeypointScales(const std::string& 
 
 // A JSON array of the bins; `indent` spaces before each element.
 std::string ScaleBinErrorsToJson(const std::vector<ScaleBinErrors>& bins, int indent = 2);
+
+// One registered image's camera as the model estimated it (self-calibration: each image's
+// focal length and distortion under the ETH protocol), its observations, and its pose
+// errors where `errors` has the image: what drives a median pose error, image by image.
+struct ImageCameraErrors {
+  std::string name;
+  std::string camera_model;    // COLMAP's name
+  std::vector<double> params;  // in COLMAP's order (SIMPLE_RADIAL: f, cx, cy, k)
+  long observations = 0;       // 2D points with a 3D point
+  bool has_errors = false;
+  double position_error = 0, rotation_error_deg = 0;
+};
+
+// The registered images by name; `errors` may be null (then no pose errors).
+std::vector<ImageCameraErrors> PerImageCameras(const Reconstruction& model,
+                                               const PoseErrors* errors);
+
+// A JSON array of the images; `indent` spaces before each element.
+std::string ImageCameraErrorsToJson(const std::vector<ImageCameraErrors>& images, int indent = 2);
 
 }  // namespace hddnet

@@ -90,6 +90,38 @@ TEST(ModelErrors, ReprojectionErrorsFallInHalfOctaveBinsOfTheKeypointScale) {
   EXPECT_THROW(ReprojectionErrorsByScale(r, wrong), Error);
 }
 
+TEST(ModelErrors, PerImageCamerasCarryParamsObservationsAndPoseErrors) {
+  Reconstruction r = ModelWithKnownErrors();
+  // Image 2 on a camera of its own, as the ETH protocol's one camera per image.
+  ModelCamera c2 = r.cameras.at(1);
+  c2.camera_id = 2;
+  c2.model_id = kSimpleRadial;
+  c2.params = {2759.5, 320, 240, -0.01};
+  r.cameras[2] = c2;
+  r.images.at(2).camera_id = 2;
+  PoseErrors e;
+  e.position_errors = {{"img2.png", 0.25}};
+  e.rotation_errors_deg = {{"img2.png", 0.5}};
+  const std::vector<ImageCameraErrors> cams = PerImageCameras(r, &e);
+  ASSERT_EQ(cams.size(), 2u);
+  EXPECT_EQ(cams[0].name, "img1.png");
+  EXPECT_EQ(cams[0].camera_model, "SIMPLE_PINHOLE");
+  EXPECT_EQ(cams[0].observations, 3);  // the unmatched keypoint is not one
+  EXPECT_FALSE(cams[0].has_errors);    // no ground truth for it
+  EXPECT_EQ(cams[1].camera_model, "SIMPLE_RADIAL");
+  EXPECT_EQ(cams[1].params, c2.params);
+  ASSERT_TRUE(cams[1].has_errors);
+  EXPECT_DOUBLE_EQ(cams[1].position_error, 0.25);
+  EXPECT_DOUBLE_EQ(cams[1].rotation_error_deg, 0.5);
+  const std::string json = ImageCameraErrorsToJson(cams);
+  EXPECT_NE(json.find("\"name\": \"img2.png\", \"camera_model\": \"SIMPLE_RADIAL\", "
+                      "\"params\": [2759.5, 320, 240, -0.01], \"observations\": 3, "
+                      "\"position_error\": 0.25, \"rotation_error_deg\": 0.5}"),
+            std::string::npos)
+      << json;
+  EXPECT_EQ(PerImageCameras(r, nullptr)[1].has_errors, false);
+}
+
 TEST(ModelErrors, ReadsKeypointScalesByImageName) {
   const std::string path = test::TestDir("localization_model_errors") + "/scales.db";
   std::filesystem::remove(path);
