@@ -478,6 +478,15 @@ TEST(Extractor, ExtremeImagesGiveSaneOrEmptyFeatures) {
   }
 }
 
+// A 480x360 black image with blurred uniform noise in [lo, 1] inside `r`.
+cv::Mat BlackWithTexture(const cv::Rect& r, int seed, double lo, double blur_sigma) {
+  cv::Mat image = cv::Mat::zeros(360, 480, CV_32FC1);
+  cv::Mat inside = image(r);
+  cv::RNG(seed).fill(inside, cv::RNG::UNIFORM, lo, 1.0);
+  cv::GaussianBlur(inside, inside, cv::Size(0, 0), blur_sigma);
+  return image;
+}
+
 // An object on a black background (a turntable capture): with the selection's tests off
 // the top-N peaks fill the budget from the black (the detector's score is normalised
 // locally, and a constant region ties everywhere); with the default tests every keypoint
@@ -485,11 +494,8 @@ TEST(Extractor, ExtremeImagesGiveSaneOrEmptyFeatures) {
 TEST(Extractor, NoKeypointsOnABlackBackground) {
   const std::string model = FindDefaultModelFile(nets::kDefaultModelFileName);
   if (model.empty()) GTEST_SKIP() << "no shipped model";
-  cv::Mat image = cv::Mat::zeros(360, 480, CV_32FC1);
   const cv::Rect object(180, 120, 120, 120);
-  cv::Mat patch = image(object);
-  cv::RNG(11).fill(patch, cv::RNG::UNIFORM, 0.2, 1.0);
-  cv::GaussianBlur(patch, patch, cv::Size(0, 0), 1.5);
+  const cv::Mat image = BlackWithTexture(object, 11, 0.2, 1.5);
   HDDNetExtractionOptions o;
   o.model_path = model;
   o.num_threads = 2;
@@ -531,11 +537,8 @@ TEST(Extractor, NoKeypointsOnABlackBackground) {
 TEST(Extractor, FrameBorderKeepsKeypointsOffLetterboxEdges) {
   const std::string model = FindDefaultModelFile(nets::kDefaultModelFileName);
   if (model.empty()) GTEST_SKIP() << "no shipped model";
-  cv::Mat image = cv::Mat::zeros(360, 480, CV_32FC1);
   const cv::Rect content(0, 60, 480, 240);
-  cv::Mat inside = image(content);
-  cv::RNG(13).fill(inside, cv::RNG::UNIFORM, 0.1, 1.0);
-  cv::GaussianBlur(inside, inside, cv::Size(0, 0), 2.0);
+  const cv::Mat image = BlackWithTexture(content, 13, 0.1, 2.0);
   HDDNetExtractionOptions o;
   o.model_path = model;
   o.num_threads = 2;
