@@ -64,11 +64,13 @@ struct HDDNetExtractionOptions {
   int nms_size = 15;     // odd, window side in pixels of each level
   // Size-aware NMS: the window is nms_size where the network input's longer side is
   // nms_reference_size pixels or more, and shrinks in proportion below it (odd, at least
-  // kMinNmsSize), so a small image (640x480: 7) is not capped at a density that a 1600 px
+  // kMinNmsSize), so a small image (640x480: 5) is not capped at a density that a large
   // image's budget needs. 0: nms_size at every size (the release). EffectiveNmsSize.
-  // Measured on Oxford-affine (765-1000 px: windows 7-9; every group's MMA@3 up) and
-  // templeRing (README, "Keypoints only where there is signal").
-  int nms_reference_size = 1600;
+  // 2400 against 1600 (windows 11 / 15 at 1600 px, 5 / 7 at 640, 5-7 / 7-9 on
+  // Oxford's 765-1000 px): more points and lower pose errors on templeRing and Herz-Jesu,
+  // Oxford equal, Fountain 1 % fewer points (README, "Keypoints only where there is
+  // signal").
+  int nms_reference_size = 2400;
   static constexpr int kMinNmsSize = 5;
   // The window for an image whose network input has this longer side.
   int EffectiveNmsSize(int input_longer_side) const;
