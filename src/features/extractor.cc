@@ -114,10 +114,11 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     std::vector<double> areas;
     for (const auto& l : levels) areas.push_back(static_cast<double>(l.image.total()));
 
+    const size_t base = BaseIndex(levels);
     // The content inside dark edge bands, in original pixels (empty rect: no bands).
     cv::Rect2d content;
-    if (options_.frame_border) content = FrameContent(levels[BaseIndex(levels)]);
-    const cv::Mat& input = levels[BaseIndex(levels)].image;
+    if (options_.frame_border) content = FrameContent(levels[base]);
+    const cv::Mat& input = levels[base].image;
     const int nms_size = options_.EffectiveNmsSize(std::max(input.cols, input.rows));
     std::vector<std::vector<ScorePeak>> peaks(levels.size());
     std::vector<torch::Tensor> inputs(levels.size());
@@ -132,7 +133,7 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
       cv::Mat smap(levels[l].image.rows, levels[l].image.cols, CV_32FC1, score.data_ptr<float>());
       peaks[l] = FindLocalMaxima(smap, nms_size, options_.border_size);
       if (!content.empty()) KeepInsideFrame(levels[l], content, options_.border_size, &peaks[l]);
-      if (filter_active_) {
+      if (peak_filter_.Any()) {
         const double sigma =
             peak_filter_.min_contrast_noise_ratio > 0 ? EstimateNoiseSigma(levels[l].image) : 0;
         FilterPeaks(levels[l].image, smap, sigma, peak_filter_, &peaks[l]);
@@ -147,7 +148,6 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     if (options_.min_score_ratio > 0) DropWeakPeaks(options_.min_score_ratio, &peaks);
     // Each budget's selection (quotas depend on the budget), as peak indices per level.
     // Positions in the base level's pixels (the network input's), where the radius is set.
-    const size_t base = BaseIndex(levels);
     std::vector<std::vector<cv::Point2f>> positions(levels.size());
     for (size_t l = 0; l < levels.size(); ++l)
       for (const ScorePeak& p : peaks[l]) {
@@ -323,11 +323,11 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
   }
 
   // The base level's content rectangle in original pixels, or an empty one when the image
-  // has no dark edge bands (then the level borders alone apply).
+  // has no dark edge bands (then the level borders alone apply). The level is divided by
+  // its maximum, so its brightest pixel is never dark and the content never empty.
   static cv::Rect2d FrameContent(const Level& base) {
     const cv::Rect r = ContentRect(base.image, HDDNetExtractionOptions::kFrameDarkLevel);
-    if (r == cv::Rect(0, 0, base.image.cols, base.image.rows)) return {};
-    if (r.empty()) return {0, 0, 1e-9, 1e-9};  // dark everywhere: nothing inside
+    if (r.empty() || r == cv::Rect(0, 0, base.image.cols, base.image.rows)) return {};
     return {r.x * base.sx, r.y * base.sy, r.width * base.sx, r.height * base.sy};
   }
 
@@ -373,8 +373,6 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
 
   HDDNetExtractionOptions options_;
   PeakFilterOptions peak_filter_ = options_.PeakFilter();
-  bool filter_active_ = peak_filter_.min_contrast > 0 ||
-                        peak_filter_.min_contrast_noise_ratio > 0 || peak_filter_.edge_ratio > 0;
   nets::ModelFileInfo info_;
   nets::HDDNet model_{nullptr};
   torch::Device device_{torch::kCPU};

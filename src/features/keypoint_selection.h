@@ -58,6 +58,7 @@ struct PeakFilterOptions {
   // an image edge, a frame, or the band where the networks' padding responds) fails it.
   // 0 = off.
   double edge_ratio = 0;
+  bool Any() const { return min_contrast > 0 || min_contrast_noise_ratio > 0 || edge_ratio > 0; }
   void Check() const;
 };
 
