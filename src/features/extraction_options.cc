@@ -130,7 +130,7 @@ std::string HDDNetExtractionOptions::FeatureAffectingText() const {
   // Absent at quadratic (the only method before the option existed).
   if (subpixel_refinement && subpixel_method != "quadratic")
     os << ";subpixel_method=" << subpixel_method << ";subpixel_window=" << subpixel_window;
-  // Absent when off (the selection before the options existed). (the selection before the tests existed).
+  // Absent when off (the selection before the options existed).
   if (frame_border) os << ";frame_border=1";
   if (nms_reference_size > 0) os << ";nms_reference_size=" << nms_reference_size;
   if (min_contrast != 0 || min_contrast_noise_ratio != 0 || edge_ratio != 0 ||

@@ -10,6 +10,20 @@
 
 namespace hddnet {
 
+namespace {
+
+// Central-difference Hessian of the score at an interior pixel (x, y).
+struct Hessian2 {
+  double xx, yy, xy;
+};
+Hessian2 ScoreHessian(const cv::Mat& score, int x, int y) {
+  auto s = [&](int dx, int dy) { return static_cast<double>(score.at<float>(y + dy, x + dx)); };
+  return {s(1, 0) - 2 * s(0, 0) + s(-1, 0), s(0, 1) - 2 * s(0, 0) + s(0, -1),
+          0.25 * (s(1, 1) - s(1, -1) - s(-1, 1) + s(-1, -1))};
+}
+
+}  // namespace
+
 std::vector<ScorePeak> FindLocalMaxima(const cv::Mat& score, int nms_size, int border) {
   HDDNET_CHECK(score.type() == CV_32FC1, "FindLocalMaxima: score map must be CV_32FC1");
   HDDNET_CHECK(nms_size >= 1 && nms_size % 2 == 1, "nms_size must be odd and >= 1");
@@ -38,9 +52,8 @@ void RefinePeaks(const cv::Mat& score, std::vector<ScorePeak>* peaks) {
     if (p.x < 1 || p.y < 1 || p.x >= score.cols - 1 || p.y >= score.rows - 1) continue;
     auto s = [&](int dx, int dy) { return static_cast<double>(score.at<float>(p.y + dy, p.x + dx)); };
     const double gx = 0.5 * (s(1, 0) - s(-1, 0)), gy = 0.5 * (s(0, 1) - s(0, -1));
-    const double hxx = s(1, 0) - 2 * s(0, 0) + s(-1, 0);
-    const double hyy = s(0, 1) - 2 * s(0, 0) + s(0, -1);
-    const double hxy = 0.25 * (s(1, 1) - s(1, -1) - s(-1, 1) + s(-1, -1));
+    const Hessian2 h = ScoreHessian(score, p.x, p.y);
+    const double hxx = h.xx, hyy = h.yy, hxy = h.xy;
     const double det = hxx * hyy - hxy * hxy;
     // A maximum needs a negative-definite Hessian.
     if (!(hxx < 0 && det > 1e-12 * (hxx * hxx + hyy * hyy))) continue;
@@ -132,13 +145,8 @@ PeakFilterCounts FilterPeaks(const cv::Mat& image, const cv::Mat& score, double 
     if (r_edge > 0) {
       // A peak on the map's edge has no centred Hessian: kept (the border removes it).
       if (p.x >= 1 && p.y >= 1 && p.x < score.cols - 1 && p.y < score.rows - 1) {
-        auto s = [&](int dx, int dy) {
-          return static_cast<double>(score.at<float>(p.y + dy, p.x + dx));
-        };
-        const double hxx = s(1, 0) - 2 * s(0, 0) + s(-1, 0);
-        const double hyy = s(0, 1) - 2 * s(0, 0) + s(0, -1);
-        const double hxy = 0.25 * (s(1, 1) - s(1, -1) - s(-1, 1) + s(-1, -1));
-        const double tr = hxx + hyy, det = hxx * hyy - hxy * hxy;
+        const Hessian2 h = ScoreHessian(score, p.x, p.y);
+        const double tr = h.xx + h.yy, det = h.xx * h.yy - h.xy * h.xy;
         if (!(tr < 0 && det > 0 && tr * tr / det < max_edge_measure)) {
           ++counts.edge;
           continue;
