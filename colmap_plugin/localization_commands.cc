@@ -213,9 +213,14 @@ int RunLocalizer(int argc, char** argv) {
     for (const ImageIntrinsics& i : ReadIntrinsicsList(query_list))
       queries.push_back({i.name, i.model_id, i.params});
     const auto pairs = ReadQueryPairs(pairs_path, queries, reference);
+    std::vector<SkippedReference> skipped;
     const std::vector<QueryResult> results =
-        LocalizeQueries(database_path, reference, queries, pairs, o);
-    WriteLocalizationResults(results, output_path, report_path);
+        LocalizeQueries(database_path, reference, queries, pairs, o, &skipped);
+    WriteLocalizationResults(results, output_path, report_path, skipped);
+    for (const SkippedReference& s : skipped)
+      std::cout << "WARNING: reference image '" << s.name << "' skipped: " << s.reason << "\n";
+    if (!skipped.empty())
+      std::cout << "Skipped " << skipped.size() << " reference image(s) without 2D points\n";
     int localized = 0;
     double seconds = 0;
     for (const QueryResult& r : results) {

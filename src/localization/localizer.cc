@@ -32,13 +32,16 @@ struct ReferenceEntry {
 
 // The reference images the pairs name, checked against the database once (before the
 // threads start), so that a model triangulated from another database is an error, not
-// correspondences to the wrong points.
+// correspondences to the wrong points. An image without 2D points in the model is partial
+// data, not a mismatch: it goes to `skipped` and gives no correspondences.
 std::map<std::string, ReferenceEntry> CheckReferenceImages(
     const Database& database, const std::map<std::string, const ModelImage*>& model_images,
-    const std::vector<std::pair<std::string, std::string>>& pairs) {
+    const std::vector<std::pair<std::string, std::string>>& pairs,
+    std::vector<SkippedReference>* skipped) {
   std::map<std::string, ReferenceEntry> out;
+  std::set<std::string> seen;
   for (const auto& p : pairs) {
-    if (out.count(p.second)) continue;
+    if (!seen.insert(p.second).second) continue;
     const auto it = model_images.find(p.second);
     HDDNET_CHECK(it != model_images.end(), "reference image '", p.second,
                  "' is not in the reference model");
@@ -46,9 +49,18 @@ std::map<std::string, ReferenceEntry> CheckReferenceImages(
     const auto record = database.ReadImageWithName(p.second);
     HDDNET_CHECK(record, "reference image '", p.second, "' is not in the database ",
                  database.path());
-    HDDNET_CHECK(database.ExistsKeypoints(record->image_id), "reference image '", p.second,
+    const bool has_keypoints = database.ExistsKeypoints(record->image_id);
+    const size_t num_keypoints = has_keypoints ? database.NumKeypoints(record->image_id) : 0;
+    if (image->points2D.empty()) {
+      skipped->push_back({p.second, num_keypoints == 0
+                                        ? std::string("no keypoints in the database")
+                                        : Msg("no 2D points in the reference model (", num_keypoints,
+                                              " keypoints in the database; not triangulated: no "
+                                              "verified pair)")});
+      continue;
+    }
+    HDDNET_CHECK(has_keypoints, "reference image '", p.second,
                  "' has no keypoints in the database ", database.path());
-    const size_t num_keypoints = database.NumKeypoints(record->image_id);
     HDDNET_CHECK(num_keypoints == image->points2D.size(), "reference image '", p.second,
                  "' has ", image->points2D.size(), " 2D points in the reference model but ",
                  num_keypoints, " keypoints in the database ", database.path(),
@@ -62,15 +74,16 @@ QueryResult LocalizeOne(const Database& database, const Reconstruction& referenc
                         const LocalizationQuery& query,
                         const std::vector<const std::string*>& reference_names,
                         const std::map<std::string, ReferenceEntry>& references,
-                        const LocalizerOptions& options) {
+                        int num_skipped_references, const LocalizerOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   QueryResult r;
   r.name = query.name;
   const auto record = database.ReadImageWithName(query.name);
   HDDNET_CHECK(record, "query '", query.name, "' is not in the database ", database.path());
-  HDDNET_CHECK(database.ExistsKeypoints(record->image_id), "query '", query.name,
-               "' has no keypoints in the database ", database.path());
-  const FeatureKeypoints keypoints = database.ReadKeypoints(record->image_id);
+  // A query without keypoints (a blank photo, a failed extraction) falls back like any other.
+  const FeatureKeypoints keypoints = database.ExistsKeypoints(record->image_id)
+                                         ? database.ReadKeypoints(record->image_id)
+                                         : FeatureKeypoints();
 
   // (query keypoint, 3D point) once each, in first-seen order (deterministic).
   std::vector<Eigen::Vector2d> points2D;
@@ -122,10 +135,15 @@ QueryResult LocalizeOne(const Database& database, const Reconstruction& referenc
                       " correspondences; need ", options.pose.min_num_inliers, " and ratio ",
                       options.pose.min_inlier_ratio, ")");
     }
+  } else if (keypoints.empty()) {
+    r.failure = "no keypoints in the database";
+  } else if (reference_names.empty()) {
+    r.failure = num_skipped_references > 0
+                    ? Msg("no usable reference image (", num_skipped_references,
+                          " paired ones have no 2D points)")
+                    : std::string("no query-reference pairs");
   } else {
-    r.failure = reference_names.empty()
-                    ? std::string("no query-reference pairs")
-                    : Msg("too few 2D-3D correspondences (", r.num_correspondences, ")");
+    r.failure = Msg("too few 2D-3D correspondences (", r.num_correspondences, ")");
   }
   if (!r.localized) {
     // hloc's fallback: the pose of the best-matching reference image (or, with no pairs,
@@ -145,7 +163,7 @@ std::vector<QueryResult> LocalizeQueries(
     const std::string& database_path, const Reconstruction& reference,
     const std::vector<LocalizationQuery>& queries,
     const std::vector<std::pair<std::string, std::string>>& pairs,
-    const LocalizerOptions& options) {
+    const LocalizerOptions& options, std::vector<SkippedReference>* skipped) {
   options.Check();
   HDDNET_CHECK(!reference.images.empty(), "the reference model has no images");
   HDDNET_CHECK(!reference.points3D.empty(),
@@ -178,10 +196,16 @@ std::vector<QueryResult> LocalizeQueries(
     }
   }
   std::unique_ptr<Database> database = Database::Open(database_path);
+  std::vector<SkippedReference> skipped_here;
   const std::map<std::string, ReferenceEntry> references =
-      CheckReferenceImages(*database, model_images, query_pairs);
-  for (const auto& p : query_pairs)
-    reference_names[query_index.at(p.first)].push_back(&references.find(p.second)->first);
+      CheckReferenceImages(*database, model_images, query_pairs, &skipped_here);
+  std::vector<int> num_skipped(queries.size(), 0);  // per query: its skipped references
+  for (const auto& p : query_pairs) {
+    const auto it = references.find(p.second);
+    if (it == references.end()) ++num_skipped[query_index.at(p.first)];
+    else reference_names[query_index.at(p.first)].push_back(&it->first);
+  }
+  if (skipped) *skipped = skipped_here;
 
   std::vector<QueryResult> results(queries.size());
   const int num_threads = ResolveNumThreads(options.num_threads, static_cast<int>(queries.size()));
@@ -190,7 +214,8 @@ std::vector<QueryResult> LocalizeQueries(
   auto work = [&](int thread, const Database& db) {
     try {
       for (size_t i = next++; i < queries.size(); i = next++)
-        results[i] = LocalizeOne(db, reference, queries[i], reference_names[i], references, options);
+        results[i] = LocalizeOne(db, reference, queries[i], reference_names[i], references,
+                                 num_skipped[i], options);
     } catch (const std::exception& e) {
       errors[thread] = e.what();
       next = queries.size();  // stop the others
@@ -246,12 +271,15 @@ std::vector<std::pair<std::string, std::string>> ReadQueryPairs(
 }
 
 void WriteLocalizationResults(const std::vector<QueryResult>& results,
-                              const std::string& poses_path, const std::string& report_path) {
+                              const std::string& poses_path, const std::string& report_path,
+                              const std::vector<SkippedReference>& skipped) {
   PoseList poses;
   std::ostringstream report;
   report.precision(6);
   report << "# name\tstatus\tfallback_image\tpairs\tmatches\tcorrespondences\tinliers\t"
             "mean_inlier_error_px\ttrials\tseconds\tfailure\n";
+  for (const SkippedReference& s : skipped)
+    report << "# skipped_reference\t" << s.name << '\t' << s.reason << '\n';
   for (const QueryResult& r : results) {
     poses.emplace_back(r.name, r.pose);
     report << r.name << '\t' << (r.localized ? "localized" : "fallback") << '\t'

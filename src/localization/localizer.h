@@ -47,17 +47,28 @@ struct QueryResult {
   double seconds = 0;            // gathering + estimation
 };
 
+// A reference image the pairs name that cannot give correspondences, and why.
+struct SkippedReference {
+  std::string name;
+  std::string reason;
+};
+
 // Localises every query against `reference` (a triangulated model whose image ids and 2D
 // points are the database's: the output of point_triangulator on this database).
 // `pairs` are (query name, reference name) pairs; pairs of two reference images are
-// ignored. Results are in query order. Throws Error when a query or reference image is
-// not in the database, a reference image has a different keypoint count in the model than
-// in the database, or the model has no 3D points.
+// ignored. Results are in query order.
+// Partial data is not an error: a reference image with no 2D points in the model (COLMAP's
+// point_triangulator leaves an image without a verified pair out of its cache, so it keeps
+// its pose and gets no points) is skipped and listed in `skipped` (when given); a query
+// without keypoints gets the fallback pose and a failure reason.
+// Throws Error when a query or reference image is not in the database, a reference image
+// has 2D points in the model but a different keypoint count in the database (the model was
+// triangulated from other features), or the model has no 3D points.
 std::vector<QueryResult> LocalizeQueries(
     const std::string& database_path, const Reconstruction& reference,
     const std::vector<LocalizationQuery>& queries,
     const std::vector<std::pair<std::string, std::string>>& pairs,
-    const LocalizerOptions& options);
+    const LocalizerOptions& options, std::vector<SkippedReference>* skipped = nullptr);
 
 // Query-reference pairs from a list file (`name1 name2` per line, either order, '#'
 // comments): each line must name a query and a reference image (or two reference images,
@@ -68,8 +79,10 @@ std::vector<std::pair<std::string, std::string>> ReadQueryPairs(
     const Reconstruction& reference);
 
 // `name qw qx qy qz tx ty tz` per query (the benchmark's format) and a side report: one
-// tab-separated line per query with its status, fallback image and counts.
+// tab-separated line per query with its status, fallback image and counts, after
+// '# skipped_reference<TAB>name<TAB>reason' comment lines for the skipped references.
 void WriteLocalizationResults(const std::vector<QueryResult>& results,
-                              const std::string& poses_path, const std::string& report_path);
+                              const std::string& poses_path, const std::string& report_path,
+                              const std::vector<SkippedReference>& skipped = {});
 
 }  // namespace hddnet

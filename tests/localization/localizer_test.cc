@@ -110,6 +110,27 @@ class SyntheticScene {
     return static_cast<int>(queries_.size()) - 1;
   }
 
+  // A query image in the database without keypoints: no keypoints row at all, or (as
+  // hddnet_colmap and COLMAP write for a blank image) an empty one.
+  int AddQueryWithoutKeypoints(const std::string& name, bool empty_row) {
+    View v;
+    v.name = name;
+    v.image_id = 21 + static_cast<image_t>(queries_.size());
+    Camera camera;
+    camera.model_id = kPinhole;
+    camera.width = kWidth;
+    camera.height = kHeight;
+    camera.params = kParams;
+    ImageRecord record;
+    record.image_id = v.image_id;
+    record.name = v.name;
+    record.camera_id = db_->WriteCamera(camera);
+    db_->WriteImage(record, /*use_image_id=*/true);
+    if (empty_row) db_->WriteKeypoints(v.image_id, FeatureKeypoints());
+    queries_.push_back(v);
+    return static_cast<int>(queries_.size()) - 1;
+  }
+
   // The true matches of query q and reference r (the keypoints of one point).
   FeatureMatches TrueMatches(int q, int r) const {
     std::map<int, uint32_t> ref_keypoint;
@@ -636,6 +657,75 @@ TEST(LocalizerTest, ReferenceKeypointCountDifferentFromDatabaseIsAnError) {
   });
   EXPECT_NE(e.find(scene.reference(1).name), std::string::npos) << e;
   EXPECT_NE(e.find("keypoints"), std::string::npos) << e;
+}
+
+// COLMAP's point_triangulator leaves a reference image without a verified pair with its
+// pose and no 2D points: partial data, skipped and reported, not the mismatch error above.
+TEST(LocalizerTest, ReferenceWithoutPointsInTheModelIsSkippedAndReported) {
+  SyntheticScene scene(test::TestDir("localization_localizer"));
+  const int q = scene.AddQuery("query/q0.jpg", QueryPose0());
+  scene.MatchAllReferences(q, 0.2);
+  scene.Close();
+  Reconstruction model = scene.model();
+  ModelImage& ref1 = model.images.at(scene.reference(1).image_id);
+  ref1.points2D.clear();
+  ref1.point3D_ids.clear();
+  for (const int threads : {1, 2}) {
+    SCOPED_TRACE(threads);
+    std::vector<SkippedReference> skipped;
+    const QueryResult r = LocalizeQueries(scene.db_path(), model, {scene.Query(q)},
+                                          scene.PairsWithAll(q), Options("auto", threads),
+                                          &skipped).at(0);
+    ASSERT_EQ(skipped.size(), 1u);
+    EXPECT_EQ(skipped[0].name, scene.reference(1).name);
+    EXPECT_NE(skipped[0].reason.find("no 2D points"), std::string::npos) << skipped[0].reason;
+    ASSERT_TRUE(r.localized) << r.failure;
+    EXPECT_EQ(r.num_pairs, 3);  // the other three references
+    ExpectNearPose(r.pose, scene.query(q).pose, 0.5, 0.02);
+    // The report names it, in a comment line before the queries' lines.
+    const std::string poses = (fs::path(scene.dir()) / "poses.txt").string();
+    const std::string report = poses + ".report.tsv";
+    WriteLocalizationResults({r}, poses, report, skipped);
+    const std::string text = test::ReadText(report);
+    EXPECT_NE(text.find("# skipped_reference\t" + scene.reference(1).name + "\tno 2D points"),
+              std::string::npos) << text;
+    EXPECT_EQ(test::DataLines(text).size(), 1u);
+  }
+  // Every paired reference without points: the fallback, and a reason that says why.
+  for (auto& [id, image] : model.images) {
+    image.points2D.clear();
+    image.point3D_ids.clear();
+  }
+  std::vector<SkippedReference> skipped;
+  const QueryResult r = LocalizeQueries(scene.db_path(), model, {scene.Query(q)},
+                                        scene.PairsWithAll(q), Options(), &skipped).at(0);
+  EXPECT_EQ(skipped.size(), 4u);
+  EXPECT_FALSE(r.localized);
+  EXPECT_NE(r.failure.find("no usable reference image (4"), std::string::npos) << r.failure;
+  EXPECT_FALSE(r.fallback_image.empty());
+}
+
+TEST(LocalizerTest, QueryWithoutKeypointsGetsTheFallbackAndAReason) {
+  SyntheticScene scene(test::TestDir("localization_localizer"));
+  const int q = scene.AddQuery("query/q0.jpg", QueryPose0());
+  scene.MatchAllReferences(q, 0);
+  const int blank = scene.AddQueryWithoutKeypoints("query/blank.jpg", /*empty_row=*/true);
+  const int failed = scene.AddQueryWithoutKeypoints("query/failed.jpg", /*empty_row=*/false);
+  scene.Close();
+  std::vector<std::pair<std::string, std::string>> pairs = scene.PairsWithAll(q);
+  for (const int i : {blank, failed})
+    for (const auto& p : scene.PairsWithAll(i)) pairs.push_back(p);
+  const std::vector<QueryResult> results = LocalizeQueries(
+      scene.db_path(), scene.model(), {scene.Query(q), scene.Query(blank), scene.Query(failed)},
+      pairs, Options());
+  ASSERT_EQ(results.size(), 3u);
+  EXPECT_TRUE(results[0].localized) << results[0].failure;
+  for (const int i : {1, 2}) {
+    EXPECT_FALSE(results[i].localized);
+    EXPECT_EQ(results[i].failure, "no keypoints in the database");
+    EXPECT_FALSE(results[i].fallback_image.empty());
+    EXPECT_EQ(results[i].num_correspondences, 0);
+  }
 }
 
 TEST(LocalizerTest, QueryOrReferenceMissingFromDatabaseIsAnError) {
