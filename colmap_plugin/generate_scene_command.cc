@@ -9,13 +9,14 @@
 #include "synth/homography_sequence.h"
 #include "synth/scene.h"
 #include "util/error.h"
+#include "util/misc.h"
 #include "util/timer.h"
 
 namespace hddnet {
 
 int RunGenerateScene(int argc, char** argv) {
   namespace po = boost::program_options;
-  std::string output_path, type = "scene";
+  std::string output_path, type = "scene", constant_images, unrelated_images;
   int num_images = 0, width = 640, height = 480;
   unsigned int seed = 7;
   double focal = 0;
@@ -35,7 +36,12 @@ int RunGenerateScene(int argc, char** argv) {
       ("height", po::value<int>(&height)->default_value(height), "image height")
       ("seed", po::value<unsigned int>(&seed)->default_value(seed), "random seed")
       ("focal", po::value<double>(&focal),
-       "scene: focal length in pixels (default 0.875 * width, a 60 degree field of view)");
+       "scene: focal length in pixels (default 0.875 * width, a 60 degree field of view)")
+      ("constant_images", po::value<std::string>(&constant_images),
+       "scene: views (0-based, comma-separated) rendered as one constant grey: no keypoints")
+      ("unrelated_images", po::value<std::string>(&unrelated_images),
+       "scene: views (0-based, comma-separated) replaced by the same camera's view of another "
+       "scene each: they match nothing (partial data for the pipelines' tests)");
   try {
     po::variables_map vm;
     po::store(po::command_line_parser(argc, argv).options(desc).run(), vm);
@@ -53,6 +59,10 @@ int RunGenerateScene(int argc, char** argv) {
       options.height = height;
       options.seed = seed;
       options.focal = vm.count("focal") ? focal : 0.875 * width;
+      if (!constant_images.empty())
+        options.constant_views = ParseIntList(constant_images, "--constant_images");
+      if (!unrelated_images.empty())
+        options.unrelated_views = ParseIntList(unrelated_images, "--unrelated_images");
       const std::vector<synth::SceneView> views = synth::RenderScene(options);
       synth::WriteScene(views, output_path);
       std::cout << "Wrote " << views.size() << " images of " << width << "x" << height << " to "
@@ -61,7 +71,9 @@ int RunGenerateScene(int argc, char** argv) {
                 << FormatDuration(timer.ElapsedSeconds()) << ")" << std::endl;
     } else if (type == "homography") {
       const int n = vm.count("num_images") ? num_images : 6;
-      HDDNET_CHECK(vm.count("focal") == 0, "generate_scene: --focal applies to --type scene only");
+      HDDNET_CHECK(vm.count("focal") + vm.count("constant_images") + vm.count("unrelated_images") == 0,
+                   "generate_scene: --focal, --constant_images and --unrelated_images apply to "
+                   "--type scene only");
       synth::WriteHomographySequence(output_path, width, height, seed, n);
       std::cout << "Wrote " << n << " images of " << width << "x" << height << " (1.ppm .. " << n
                 << ".ppm) and " << n - 1 << " homographies (H_1_k) to " << output_path << " ("

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <iomanip>
 #include <limits>
+#include <set>
 #include <sstream>
 
 #include <Eigen/Geometry>
@@ -169,6 +170,14 @@ void SceneOptions::Check() const {
                "SceneOptions: brightness_jitter must be in [0, 0.5), got ", brightness_jitter);
   HDDNET_CHECK(supersampling >= 1 && supersampling <= 8,
                "SceneOptions: supersampling must be in [1, 8], got ", supersampling);
+  std::set<int> seen;
+  for (const std::vector<int>* list : {&constant_views, &unrelated_views})
+    for (const int i : *list) {
+      HDDNET_CHECK(i >= 0 && i < num_images, "SceneOptions: view index ", i,
+                   " of constant_views / unrelated_views is not in [0, ", num_images, ")");
+      HDDNET_CHECK(seen.insert(i).second, "SceneOptions: view ", i,
+                   " is listed twice in constant_views / unrelated_views");
+    }
 }
 
 Scene BuildScene(const SceneOptions& options) {
@@ -265,7 +274,17 @@ std::vector<SceneView> RenderScene(const Scene& scene) {
 }
 
 std::vector<SceneView> RenderScene(const SceneOptions& options) {
-  return RenderScene(BuildScene(options));
+  std::vector<SceneView> views = RenderScene(BuildScene(options));
+  for (const int i : options.constant_views) views[i].image.setTo(cv::Scalar(128, 128, 128));
+  for (size_t k = 0; k < options.unrelated_views.size(); ++k) {
+    SceneOptions other = options;
+    other.constant_views.clear();
+    other.unrelated_views.clear();
+    other.seed = options.seed + 7919 * static_cast<uint32_t>(k + 1);  // a prime stride
+    const int i = options.unrelated_views[k];
+    views[i].image = RenderView(BuildScene(other), static_cast<size_t>(i));
+  }
+  return views;
 }
 
 RayHit CastRay(const Scene& scene, const SceneCamera& camera, const Eigen::Vector2d& xy) {

@@ -40,6 +40,11 @@ struct SceneOptions {
   double brightness_jitter = 0.12;
   // Antialiasing: samples per pixel along each axis (2 gives 2x2 supersampling).
   int supersampling = 2;
+  // Partial data, as real captures have it (the ground-truth cameras stay the scene's):
+  // views rendered as one constant grey (no keypoints), and views replaced by the same
+  // camera's view of another scene (each its own seed: it matches nothing, not even
+  // another unrelated view). Indices into the views, disjoint.
+  std::vector<int> constant_views, unrelated_views;
 
   void Check() const;
 };
@@ -92,6 +97,7 @@ Scene BuildScene(const SceneOptions& options);
 // (nearest hit), bilinear texture lookup, supersampling, the camera's brightness change.
 cv::Mat RenderView(const Scene& scene, size_t camera_index);
 std::vector<SceneView> RenderScene(const Scene& scene);
+// With the options' constant and unrelated views applied.
 std::vector<SceneView> RenderScene(const SceneOptions& options);
 
 struct RayHit {

@@ -89,6 +89,90 @@ for m in "hddnet | native" "sift | image_registrator"; do
   [[ "$(cell "$r" 7 | cut -d/ -f2)" == 100.0 ]] || fail "localisation $m: scaled recall $(cell "$r" 7)"
 done
 
+# Killed mid-run (HDD-Net finished, SIFT running) and rerun with the same command: the report
+# written after HDD-Net survives the kill, the rerun keeps HDD-Net's row as it was, redoes
+# SIFT and ends with the rows of the uninterrupted run above (pose errors and SIFT's point
+# count vary between runs of COLMAP's triangulation: the stable cells are compared).
+loc_args=(--image_path "$TMP/ring/images" --ground_truth_cameras "$TMP/ring/par.txt"
+          --max_num_features 1024 --num_threads 1 --build_path "$BUILD" --scene ring)
+setsid bash "$SRC/pipelines/localisation.sh" --output_path "$TMP/loc_kill" "${loc_args[@]}" \
+  > "$TMP/loc_kill.log" 2>&1 &
+pid=$!
+for _ in $(seq 1200); do
+  [[ -f "$TMP/loc_kill/ring/hddnet/finished" && -s "$TMP/loc_kill/ring/sift/pipeline.log" ]] && break
+  sleep 0.25
+done
+sleep 1
+kill -9 -- "-$pid" 2> /dev/null || fail "the run ended before the kill"
+wait "$pid" 2> /dev/null || true
+[[ -f "$TMP/loc_kill/ring/results.md" ]] || fail "no report after the kill"
+kept=$(row "$TMP/loc_kill/ring/results.md" ring "hddnet | native")
+[[ "$(cell "$kept" 16)" == ok ]] || fail "killed run: hddnet row '$kept'"
+[[ "$(cell "$(row "$TMP/loc_kill/ring/results.md" ring "sift | native")" 16)" != ok ]] \
+  || fail "killed run: a sift row says ok"
+bash "$SRC/pipelines/localisation.sh" --output_path "$TMP/loc_kill" "${loc_args[@]}" \
+  > "$TMP/loc_rerun.log" 2>&1 || { cat "$TMP/loc_rerun.log"; fail "rerun after the kill"; }
+grep -q "hddnet: completed by an earlier run" "$TMP/loc_rerun.log" || fail "the rerun did not keep hddnet"
+[[ "$(row "$TMP/loc_kill/ring/results.md" ring "hddnet | native")" == "$kept" ]] \
+  || fail "the rerun changed the kept hddnet row"
+stable() { grep '^| ring |' "$1" | awk -F'|' '{ print $2 "|" $3 "|" $4 "|" $5 "|" $6 "|" $7 "|" $8 "|" $17 }'; }
+[[ "$(stable "$TMP/loc_kill/ring/results.md")" == "$(stable "$TMP/loc/ring/results.md")" ]] || {
+  stable "$TMP/loc_kill/ring/results.md"; stable "$TMP/loc/ring/results.md"; fail "rerun != uninterrupted run"; }
+
+# Partial data (generate_scene): reference view 1 and query view 8 from other scenes (they
+# match nothing), query view 5 a constant grey (no keypoints). A colmap wrapper fails one
+# stage on demand: SIFT fails at image_registrator and HDD-Net completes.
+"$HDD" generate_scene --output_path "$TMP/partial" --num_images 12 --seed 3 \
+  --constant_images 5 --unrelated_images 1,8 > /dev/null
+cp "$TMP/ring/par.txt" "$TMP/partial/par.txt"  # the same cameras
+printf '%s\n' '#!/usr/bin/env bash' \
+  'if [[ "$1" == "${FAIL_COLMAP_COMMAND:-}" ]]; then echo "simulated failure of colmap $1" >&2; exit 1; fi' \
+  "exec \"$COLMAP\" \"\$@\"" > "$TMP/colmap_failing"
+chmod +x "$TMP/colmap_failing"
+part_args=(--output_path "$TMP/loc_partial" --image_path "$TMP/partial/images"
+           --ground_truth_cameras "$TMP/partial/par.txt" --max_num_features 1024 --num_threads 1
+           --build_path "$BUILD" --scene partial)
+HDDNET_COLMAP_EXECUTABLE="$TMP/colmap_failing" FAIL_COLMAP_COMMAND=image_registrator \
+  bash "$SRC/pipelines/localisation.sh" "${part_args[@]}" > "$TMP/loc_partial.log" 2>&1 \
+  || { cat "$TMP/loc_partial.log"; fail "a failed method made the run fail"; }
+rep="$TMP/loc_partial/partial/results.md"
+r=$(row "$rep" partial "hddnet | native")
+[[ "$(cell "$r" 16)" == ok && "$(cell "$r" 5)" == 2 ]] || fail "partial hddnet: '$r'"
+[[ "$(cell "$r" 7 | cut -d/ -f2)" == 50.0 ]] || fail "partial hddnet: scaled recall $(cell "$r" 7)"
+for loc in image_registrator native; do
+  [[ "$(cell "$(row "$rep" partial "sift | $loc")" 16)" == failed:image_registrator ]] \
+    || fail "partial sift $loc: '$(row "$rep" partial "sift | $loc")'"
+done
+grep -q "simulated failure of colmap image_registrator" "$rep" || fail "the report lacks the failed stage's log"
+grep -qF -- "- hddnet: images without keypoints: 1 (image_005.jpg); reference images without 2D points: 1 (image_001.jpg)" "$rep" \
+  || { cat "$rep"; fail "partial hddnet: counts"; }
+grep -qF "skipped by the native localiser: 1 paired reference image(s) (image_001.jpg)" "$rep" || fail "no skipped reference"
+grep -qF "not localised by the native localiser: 2 (image_005.jpg (no keypoints in the database); image_008.jpg" "$rep" \
+  || fail "the unlocalised queries are not named"
+python3 -c 'import json, sys; r = json.load(open(sys.argv[1])); assert [e["status"] for e in r] == ["ok", "failed: image_registrator", "failed: image_registrator"], r; p = r[0]["partial_data"]; assert p["images_without_keypoints"] == 1 and p["references_skipped_by_localiser"] == 1, p' \
+  "$TMP/loc_partial/partial/results.json" || fail "results.json of the partial run"
+# The same command again, colmap working: HDD-Net kept, SIFT completes; its native localiser
+# skips the reference image without 2D points (the failure issue 30 reported).
+HDDNET_COLMAP_EXECUTABLE="$TMP/colmap_failing" bash "$SRC/pipelines/localisation.sh" "${part_args[@]}" \
+  > "$TMP/loc_partial2.log" 2>&1 || { cat "$TMP/loc_partial2.log"; fail "partial rerun"; }
+grep -q "hddnet: completed by an earlier run" "$TMP/loc_partial2.log" || fail "partial rerun did not keep hddnet"
+for loc in image_registrator native; do
+  r=$(row "$rep" partial "sift | $loc")
+  [[ "$(cell "$r" 16)" == ok && "$(cell "$r" 5)" == 2 ]] || fail "partial sift $loc after the rerun: '$r'"
+done
+grep -qF -- "- sift: images without keypoints: 1 (image_005.jpg); reference images without 2D points: 1 (image_001.jpg)" "$rep" \
+  || { cat "$rep"; fail "partial sift: counts"; }
+if grep -q "## Failures" "$rep"; then fail "the rerun's report still lists a failure"; fi
+# Nothing completes: non-zero, the reasons, and still a report.
+if HDDNET_COLMAP_EXECUTABLE="$TMP/colmap_failing" FAIL_COLMAP_COMMAND=feature_extractor \
+     bash "$SRC/pipelines/localisation.sh" "${part_args[@]}" --output_path "$TMP/loc_none" \
+     --model_path "$TMP/no_model.hddnet" > "$TMP/loc_none.log" 2>&1; then
+  fail "a run where no method completed exited 0"; fi
+grep -qF "ERROR: no method completed (hddnet: skipped: no trained model at $TMP/no_model.hddnet; sift: failed: extraction)" \
+  "$TMP/loc_none.log" || { cat "$TMP/loc_none.log"; fail "no reasons"; }
+[[ "$(cell "$(row "$TMP/loc_none/partial/results.md" partial "sift | native")" 16)" == failed:extraction ]] \
+  || fail "no report when nothing completed"
+
 # Bad input: a non-zero exit and a message that names it.
 if bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/bad" --scenes "$TMP/no-such-scene" \
      --build_path "$BUILD" > "$TMP/bad.log" 2>&1; then fail "a missing scene was accepted"; fi

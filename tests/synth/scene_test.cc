@@ -83,9 +83,43 @@ TEST(SynthScene, OptionsCheckNamesTheBadOption) {
   o.supersampling = 0;
   expect_error(o, "supersampling");
   o = SceneOptions();
+  o.unrelated_views = {8};
+  expect_error(o, "unrelated_views");
+  o = SceneOptions();
+  o.constant_views = {2};
+  o.unrelated_views = {2};
+  expect_error(o, "listed twice");
+  o = SceneOptions();
   o.arc_degrees = 200;
   expect_error(o, "arc_degrees");
   EXPECT_THROW(BuildScene(o), Error);
+}
+
+// The pipelines' partial-data tests rely on these views: one without texture, and ones
+// from other scenes (other textures: nothing to match) under the same cameras.
+TEST(SynthScene, ConstantAndUnrelatedViewsKeepTheCameras) {
+  const std::vector<SceneView> plain = RenderScene(SmallOptions());
+  SceneOptions o = SmallOptions();
+  o.constant_views = {0};
+  o.unrelated_views = {1, 3};
+  const std::vector<SceneView> partial = RenderScene(o);
+  ASSERT_EQ(partial.size(), plain.size());
+  const auto mean_diff = [](const cv::Mat& a, const cv::Mat& b) {
+    cv::Mat diff;
+    cv::absdiff(a, b, diff);
+    return cv::mean(diff)[0];
+  };
+  for (size_t i = 0; i < plain.size(); ++i) {
+    EXPECT_EQ(partial[i].R, plain[i].R);
+    EXPECT_EQ(partial[i].t, plain[i].t);
+  }
+  double lo = 0, hi = 0;
+  cv::minMaxLoc(partial[0].image.reshape(1), &lo, &hi);
+  EXPECT_EQ(lo, 128);
+  EXPECT_EQ(hi, 128);
+  EXPECT_GT(mean_diff(partial[1].image, plain[1].image), 10.0);
+  EXPECT_GT(mean_diff(partial[3].image, plain[3].image), 10.0);
+  EXPECT_EQ(cv::norm(partial[2].image, plain[2].image, cv::NORM_INF), 0.0);
 }
 
 TEST(SynthScene, DeterministicPerSeed) {
