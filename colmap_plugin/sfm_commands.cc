@@ -62,6 +62,9 @@ int RunMapperCommand(int argc, char** argv) {
     for (size_t i = 0; i < r.models.size(); ++i)
       std::cout << "Model " << r.models[i].path << ": " << r.models[i].registered_images
                 << " registered images, " << r.models[i].points << " points\n";
+    if (r.no_initial_pair)
+      std::cout << "COLMAP's mapper found no good initial image pair among the images outside "
+                   "these models\n";
     std::cout << "Largest model: " << r.Best()->path << "\n";
     PrintStatistics(*r.Best());
     return 0;

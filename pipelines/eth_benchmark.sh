@@ -19,6 +19,10 @@
 #                      with COLMAP's ImageReader defaults, self-calibrated by the mapper;
 #                      ground_truth: every method's cameras set to the scene's ground-truth
 #                      intrinsics before verification, and the mapper keeps them fixed)
+#       [--mapper_options "--Mapper.init_min_num_inliers 30 ..."]  (every method's mapper: the
+#                      documented way out when COLMAP's mapper finds no good initial pair)
+#       [--resume 1|0]  (1: a rerun with the same options keeps the methods an earlier run
+#                      completed, so a killed run's rerun ends with an uninterrupted report)
 #
 # A scene is a folder with images/ (or images directly) and optionally gt_dense_cameras/
 # (Strecha *.camera files), sparse_gt/ (a COLMAP text model) or one *_par.txt
@@ -30,11 +34,17 @@
 # hddnet-<preset> (e.g. hddnet-sfm) = the same with that extraction preset instead of --preset.
 # Both use the same camera handling (COLMAP's ImageReader defaults, or with --intrinsics
 # ground_truth the scene's), mapper and analysis.
+#
+# Every model the mapper makes is reported (images / points each) with the images left
+# outside the largest one; a mapper that finds no initial pair says so in the status. A
+# method that fails gets its row ("failed: <stage>") and the end of its log, and the others
+# go on. The report is rewritten after every method and on every exit. Exit status 0 when
+# any method completed, 1 (with the reasons) when none did.
 set -euo pipefail
 
 OUT=""; SCENES=""; METHODS="sift hddnet"; BUILD="build"; MAXF=2048; MAXSIZE=1600
 MODEL=""; THREADS=$(nproc); UNTRAINED=0; PRESET=default; MATCHOPTS=""; EXTOPTS=""; SEEDS=1
-INTRINSICS=estimated
+INTRINSICS=estimated; MAPPEROPTS=""; RESUME=1
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --output_path) OUT="$2"; shift 2 ;;
@@ -51,6 +61,8 @@ while [[ $# -gt 0 ]]; do
     --extraction_options) EXTOPTS="$2"; shift 2 ;;
     --seeds) SEEDS="$2"; shift 2 ;;
     --intrinsics) INTRINSICS="$2"; shift 2 ;;
+    --mapper_options) MAPPEROPTS="$2"; shift 2 ;;
+    --resume) RESUME="$2"; shift 2 ;;
     -h|--help) awk 'NR > 1 && /^set -euo/ { exit } NR > 1' "$0"; exit 0 ;;  # the header
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
   esac
@@ -59,6 +71,14 @@ done
 [[ "$SEEDS" =~ ^[1-9][0-9]*$ ]] || { echo "ERROR: --seeds must be a whole number >= 1, got '$SEEDS'" >&2; exit 2; }
 [[ "$INTRINSICS" == estimated || "$INTRINSICS" == ground_truth ]] \
   || { echo "ERROR: --intrinsics must be estimated or ground_truth, got '$INTRINSICS'" >&2; exit 2; }
+[[ "$RESUME" == 0 || "$RESUME" == 1 ]] || { echo "ERROR: --resume must be 0 or 1, got '$RESUME'" >&2; exit 2; }
+for method in $METHODS; do
+  [[ "$method" == sift || "$method" == sift_cut || "$method" == hddnet || "$method" == hddnet-* ]] \
+    || { echo "ERROR: unknown method '$method' (sift, sift_cut, hddnet, hddnet-<preset>)" >&2; exit 2; }
+done
+for scene in $SCENES; do
+  [[ -d "$scene" ]] || { echo "ERROR: scene folder '$scene' not found" >&2; exit 2; }
+done
 # With known intrinsics the mapper must not refine them (COLMAP refines focal length and
 # distortion by default). On Strecha's scenes the protocol's camera (SIMPLE_RADIAL, the
 # principal point at the image centre) cannot take the true one (fx != fy, the principal
@@ -107,8 +127,25 @@ hddnet_verify() {
 }
 # LOG DATABASE SEED OUTPUT_FOLDER
 run_mapper() {
+  # shellcheck disable=SC2086  # $MAPPEROPTS: "--option value ..." pairs, split on purpose
   stage "$1" "$HDD" mapper --database_path "$2" --image_path "$imgs" --output_path "$4" \
-    --Mapper.num_threads "$THREADS" --random_seed "$3" "${MAPOPTS[@]}"
+    --Mapper.num_threads "$THREADS" --random_seed "$3" "${MAPOPTS[@]}" $MAPPEROPTS
+}
+# Every model of a mapper run (hddnet_colmap mapper's "Model PATH: N registered images, P
+# points" lines in LOG): "K: n1/p1, n2/p2" (images / points, folder order).
+models_cell() {
+  awk '/^Model .*: [0-9]+ registered images, [0-9]+ points$/ { n++; c = c (c ? ", " : "") $(NF - 4) "/" $(NF - 1) }
+       END { if (n) printf "%d: %s", n, c }' "$1"
+}
+models_json() {
+  awk '/^Model .*: [0-9]+ registered images, [0-9]+ points$/ { p = $2; sub(/:$/, "", p)
+         c = c (c ? ", " : "") "{\"path\": \"" p "\", \"registered_images\": " $(NF - 4) ", \"points\": " $(NF - 1) "}" }
+       END { printf "[%s]", c }' "$1"
+}
+# Why the mapper failed, for the status: COLMAP's own verdict where it gave one.
+mapper_failure() {
+  if grep -qi "no good initial image pair" "$1"; then echo "mapper (no good initial image pair)"
+  else echo mapper; fi
 }
 # --intrinsics ground_truth: LOG DATABASE. Before verification, which then estimates
 # essential matrices as it does for any camera with a known focal length.
@@ -117,9 +154,95 @@ known_intrinsics() {
   stage "$1" "$HDD" set_intrinsics --database_path "$2" --ground_truth_path "$gt" --image_path "$imgs"
 }
 
-ROWS=""; JSON_ENTRIES=""; PICS=""; SEED_ROWS=""
+# The report, from the methods' folders (row.md, seed_row.md, pictures.md, entry.json,
+# failure.md): written after every method and on every exit.
+write_report() {
+  local scene sname method w any=0 first=1 seeds=0
+  {
+  echo "# ETH SfM benchmark protocol: results"
+  echo
+  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED --preset $PRESET${MATCHOPTS:+ --matching_options \"$MATCHOPTS\"}${EXTOPTS:+ --extraction_options \"$EXTOPTS\"}$( [[ $SEEDS -gt 1 ]] && echo " --seeds $SEEDS")$( [[ $INTRINSICS != estimated ]] && echo " --intrinsics $INTRINSICS")${MAPPEROPTS:+ --mapper_options \"$MAPPEROPTS\"}\`"
+  echo
+  echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL, preset $PRESET"
+  echo
+  echo "| scene | method | images | registered | sparse points | observations | track length | obs/image | reproj. error (px) | inlier pairs | inlier matches | median position error (% of scene) | median rotation error (deg) | extraction (s) | matching (s) | verification (s) | mapper (s) | status | models (images/points each) | images outside the largest model |"
+  echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+  for scene in $SCENES; do
+    sname="$(basename "$(cd "$scene" && pwd)")"
+    for method in $METHODS; do
+      w="$OUT/$sname/$method"
+      if [[ -s "$w/row.md" ]]; then cat "$w/row.md"
+      else echo "| $sname | $method | - | - | - | - | - | - | - | - | - | - | - | - | - | - | - | $( [[ -d "$w" ]] && echo interrupted || echo "not run") | - | - |"; fi
+      if [[ -s "$w/seed_row.md" ]]; then seeds=1; fi
+      if [[ -s "$w/failure.md" ]]; then any=1; fi
+    done
+  done
+  echo
+  echo "Pose errors (when the scene has ground-truth cameras): the model is mapped onto the truth by a"
+  echo "similarity (rotation: chordal mean of the camera orientations; scale and translation: least"
+  echo "squares over the camera centres); position error as a percentage of the scene size (the largest"
+  echo "distance between two ground-truth camera centres). Times are wall-clock seconds of each stage."
+  echo "The row's statistics are the largest model's; every model the mapper made is in the models column."
+  if [[ "$INTRINSICS" == ground_truth ]]; then
+    echo
+    echo "Intrinsics: the ground truth's (\`hddnet_colmap set_intrinsics --ground_truth_path\`), fixed in the"
+    echo "mapper's bundle adjustment; not the protocol's self-calibration."
+  fi
+  if [[ $seeds == 1 ]]; then
+    echo
+    echo "## Over $SEEDS seeds (COLMAP --random_seed 0 .. $((SEEDS - 1)); the same features, SIFT matched again, every method verified and mapped again)"
+    echo
+    echo "Median (min - max) over the runs' largest models; the table above is seed 0's."
+    echo
+    echo "| scene | method | registered | sparse points | reproj. error (px) | median position error (% of scene) | median rotation error (deg) |"
+    echo "|---|---|---|---|---|---|---|"
+    for scene in $SCENES; do sname="$(basename "$(cd "$scene" && pwd)")"
+      for method in $METHODS; do if [[ -s "$OUT/$sname/$method/seed_row.md" ]]; then cat "$OUT/$sname/$method/seed_row.md"; fi; done; done
+  fi
+  if [[ $any == 1 ]]; then
+    echo
+    echo "## Failures"
+    for scene in $SCENES; do sname="$(basename "$(cd "$scene" && pwd)")"
+      for method in $METHODS; do if [[ -s "$OUT/$sname/$method/failure.md" ]]; then echo; cat "$OUT/$sname/$method/failure.md"; fi; done; done
+  fi
+  if ls "$OUT"/*/*/pictures.md > /dev/null 2>&1; then
+    echo
+    echo "## Pictures"
+    echo
+    echo 'Verified inlier matches in one colour, the raw matches that failed verification in another'
+    echo '(`hddnet_colmap draw_matches`); keypoints scaled by scale, coloured by score (`draw_keypoints`).'
+    echo
+    for scene in $SCENES; do sname="$(basename "$(cd "$scene" && pwd)")"
+      for method in $METHODS; do if [[ -s "$OUT/$sname/$method/pictures.md" ]]; then cat "$OUT/$sname/$method/pictures.md"; fi; done; done
+  fi
+  } > "$OUT/results.md.tmp"
+  mv -f "$OUT/results.md.tmp" "$OUT/results.md"
+  {
+    printf '[\n'
+    for scene in $SCENES; do sname="$(basename "$(cd "$scene" && pwd)")"
+      for method in $METHODS; do
+        [[ -s "$OUT/$sname/$method/entry.json" ]] || continue
+        [[ $first == 1 ]] || printf ',\n'
+        cat "$OUT/$sname/$method/entry.json"; first=0
+      done
+    done
+    printf '\n]\n'
+  } > "$OUT/results.json.tmp"
+  mv -f "$OUT/results.json.tmp" "$OUT/results.json"
+}
+trap 'write_report' EXIT
+trap 'exit 130' INT
+trap 'exit 143' TERM
+
+# What the results depend on: a rerun with the same options keeps the finished methods.
+SIGNATURE="scenes=$SCENES maxf=$MAXF maxsize=$MAXSIZE model=$MODEL $(stat -c '%s %Y' "$MODEL" 2>/dev/null || true) untrained=$UNTRAINED preset=$PRESET matching=$MATCHOPTS extraction=$EXTOPTS seeds=$SEEDS intrinsics=$INTRINSICS mapper=$MAPPEROPTS colmap=$COLMAP"
+if [[ "$RESUME" == 1 && -f "$OUT/run_options.txt" && "$(cat "$OUT/run_options.txt")" != "$SIGNATURE" ]]; then
+  echo "   the options differ from the earlier run in $OUT: every method is redone"
+  RESUME=0
+fi
+echo "$SIGNATURE" > "$OUT/run_options.txt"
+
 for scene in $SCENES; do
-  [[ -d "$scene" ]] || { echo "ERROR: scene folder '$scene' not found" >&2; exit 2; }
   scene="$(cd "$scene" && pwd)"; sname="$(basename "$scene")"
   imgs="$scene/images"; [[ -d "$imgs" ]] || imgs="$scene"
   gt=""
@@ -133,7 +256,13 @@ for scene in $SCENES; do
   [[ -n "$gt" || "$INTRINSICS" == estimated ]] || {
     echo "ERROR: --intrinsics ground_truth: scene '$scene' has no gt_dense_cameras/, sparse_gt/ or *_par.txt" >&2; exit 2; }
   for method in $METHODS; do
-    w="$OUT/$sname/$method"; rm -rf "$w"; mkdir -p "$w/sparse"
+    w="$OUT/$sname/$method"
+    if [[ "$RESUME" == 1 && -f "$w/finished" ]] && grep -q '| ok |' "$w/row.md" 2>/dev/null; then
+      echo "== $sname / $method: completed by an earlier run with the same options (kept; --resume 0 redoes it)"
+      continue
+    fi
+    ROWS=""; JSON_ENTRIES=""; PICS=""; SEED_ROWS=""
+    rm -rf "$w"; mkdir -p "$w/sparse"
     log="$w/pipeline.log"; db="$w/database.db"
     (cd "$imgs" && find . -maxdepth 1 -type f \( -iname '*.jpg' -o -iname '*.jpeg' -o -iname '*.png' -o -iname '*.ppm' -o -iname '*.pgm' -o -iname '*.tif' -o -iname '*.bmp' \) | sed 's|^\./||' | sort) > "$w/image_list.txt"
     nimg=$(wc -l < "$w/image_list.txt")
@@ -180,7 +309,7 @@ for scene in $SCENES; do
         echo "ERROR: unknown method $method" >&2; exit 2
       fi
       if [[ "$status" == ok ]]; then
-        run_mapper "$log" "$db" 0 "$w/sparse" || status="failed: mapper"
+        run_mapper "$log" "$db" 0 "$w/sparse" || status="failed: $(mapper_failure "$log")"
         t4=$(now); t_map=$(elapsed "$t2" "$t4")
       fi
       gtarg=(); [[ -n "$gt" ]] && gtarg=(--ground_truth_path "$gt")
@@ -203,11 +332,13 @@ for scene in $SCENES; do
         else
           sift_match "$slog" "$sdb" "$k" || { status="failed: verification (seed $k)"; break; }
         fi
-        run_mapper "$slog" "$sdb" "$k" "$w/sparse_seed$k" || { status="failed: mapper (seed $k)"; break; }
+        run_mapper "$slog" "$sdb" "$k" "$w/sparse_seed$k" || { status="failed: $(mapper_failure "$slog") (seed $k)"; break; }
         analyse "$slog" "$sdb" "$w/analysis_seed$k.txt" "$w/model_seed$k.json" \
           || status="failed: model_analyzer (seed $k)"
       done
     fi
+    # The log's end before the pictures below add to it: what a failed stage printed.
+    fail_tail=""; [[ -f "$log" ]] && fail_tail=$(tail -n 15 "$log")
     reg=""; pts=""; obs=""; tl=""; opi=""; rep=""; perr=""; rerr=""; ipairs=""; imatches=""
     if [[ -f "$db" ]]; then
       ipairs=$(sqlite3 "$db" "SELECT count(*) FROM two_view_geometries WHERE rows > 0;" 2>/dev/null || echo "")
@@ -246,7 +377,13 @@ for scene in $SCENES; do
       PICS+=$'\n'
     fi
     label="$method"; [[ "$kind" == hddnet && "$UNTRAINED" == 1 ]] && label="$method (UNTRAINED model: smoke run)"
-    ROWS+="| $sname | $label | $nimg | ${reg:--} | ${pts:--} | ${obs:--} | ${tl:--} | ${opi:--} | ${rep:--} | ${ipairs:--} | ${imatches:--} | ${perr:--} | ${rerr:--} | ${t_ext:--} | ${t_match:--} | ${t_ver:--} | ${t_map:--} | $status |"$'\n'
+    models=""; outside=""
+    if [[ -f "$log" ]]; then
+      models=$(models_cell "$log")
+      grep -q "^COLMAP's mapper found no good initial image pair" "$log" && models+="; no initial pair for the rest"
+    fi
+    [[ -n "$reg" ]] && outside=$((nimg - reg))
+    ROWS+="| $sname | $label | $nimg | ${reg:--} | ${pts:--} | ${obs:--} | ${tl:--} | ${opi:--} | ${rep:--} | ${ipairs:--} | ${imatches:--} | ${perr:--} | ${rerr:--} | ${t_ext:--} | ${t_match:--} | ${t_ver:--} | ${t_map:--} | $status | ${models:--} | ${outside:--} |"$'\n'
     seeds_json=""
     if [[ "$SEEDS" -gt 1 && "$status" == ok ]]; then
       s_reg=(); s_pts=(); s_rep=(); s_perr=(); s_rerr=()
@@ -270,52 +407,31 @@ for scene in $SCENES; do
     entry+=" \"intrinsics\": \"$INTRINSICS\","
     entry+=" \"inlier_pairs\": ${ipairs:-null}, \"inlier_matches\": ${imatches:-null},"
     entry+=" \"seconds\": {\"extraction\": ${t_ext:-null}, \"matching\": ${t_match:-null}, \"verification\": $( [[ "$t_ver" =~ ^[0-9.]+$ ]] && echo "$t_ver" || echo null ), \"mapper\": ${t_map:-null}},"
+    entry+=" \"models\": $( [[ -f "$log" ]] && models_json "$log" || echo "[]" ), \"images_outside_largest\": ${outside:-null},"
     entry+=" \"model\": $model_json"
     [[ -n "$seeds_json" ]] && entry+=", \"mapper_seeds\": [$seeds_json]"
     entry+="}"
     JSON_ENTRIES+="${JSON_ENTRIES:+,$'\n'}$entry"
+    printf "%s" "$ROWS" > "$w/row.md"; printf "%s" "$SEED_ROWS" > "$w/seed_row.md"
+    printf "%s" "$PICS" > "$w/pictures.md"; printf "%s" "$JSON_ENTRIES" > "$w/entry.json"
+    if [[ "$status" != ok && "$status" != skipped* ]]; then
+      { echo "### $sname / $label: $status"; echo; echo "The end of \`$sname/$method/pipeline.log\`:"; echo
+        echo '```'; echo "$fail_tail"; echo '```'; } > "$w/failure.md"
+    fi
+    touch "$w/finished"
+    write_report
   done
 done
 
-{
-  echo "# ETH SfM benchmark protocol: results"
-  echo
-  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED --preset $PRESET${MATCHOPTS:+ --matching_options \"$MATCHOPTS\"}${EXTOPTS:+ --extraction_options \"$EXTOPTS\"}$( [[ $SEEDS -gt 1 ]] && echo " --seeds $SEEDS")$( [[ $INTRINSICS != estimated ]] && echo " --intrinsics $INTRINSICS")\`"
-  echo
-  echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL, preset $PRESET"
-  echo
-  echo "| scene | method | images | registered | sparse points | observations | track length | obs/image | reproj. error (px) | inlier pairs | inlier matches | median position error (% of scene) | median rotation error (deg) | extraction (s) | matching (s) | verification (s) | mapper (s) | status |"
-  echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
-  printf "%s" "$ROWS"
-  echo
-  echo "Pose errors (when the scene has ground-truth cameras): the model is mapped onto the truth by a"
-  echo "similarity (rotation: chordal mean of the camera orientations; scale and translation: least"
-  echo "squares over the camera centres); position error as a percentage of the scene size (the largest"
-  echo "distance between two ground-truth camera centres). Times are wall-clock seconds of each stage."
-  if [[ "$INTRINSICS" == ground_truth ]]; then
-    echo
-    echo "Intrinsics: the ground truth's (\`hddnet_colmap set_intrinsics --ground_truth_path\`), fixed in the"
-    echo "mapper's bundle adjustment; not the protocol's self-calibration."
-  fi
-  if [[ -n "$SEED_ROWS" ]]; then
-    echo
-    echo "## Over $SEEDS seeds (COLMAP --random_seed 0 .. $((SEEDS - 1)); the same features, SIFT matched again, every method verified and mapped again)"
-    echo
-    echo "Median (min - max) over the runs' largest models; the table above is seed 0's."
-    echo
-    echo "| scene | method | registered | sparse points | reproj. error (px) | median position error (% of scene) | median rotation error (deg) |"
-    echo "|---|---|---|---|---|---|---|"
-    printf "%s" "$SEED_ROWS"
-  fi
-  if [[ -n "$PICS" ]]; then
-    echo
-    echo "## Pictures"
-    echo
-    echo 'Verified inlier matches in one colour, the raw matches that failed verification in another'
-    echo '(`hddnet_colmap draw_matches`); keypoints scaled by scale, coloured by score (`draw_keypoints`).'
-    echo
-    printf "%s" "$PICS"
-  fi
-} > "$OUT/results.md"
-printf '[\n%s\n]\n' "$JSON_ENTRIES" > "$OUT/results.json"
+trap - EXIT
+write_report
 cat "$OUT/results.md"
+# Exit status: 0 when any method completed; otherwise 1 and each method's status.
+completed=0; reasons=""
+for scene in $SCENES; do sname="$(basename "$(cd "$scene" && pwd)")"
+  for method in $METHODS; do
+    if grep -q '| ok |' "$OUT/$sname/$method/row.md" 2>/dev/null; then completed=1
+    else reasons+="${reasons:+; }$sname / $method: $(awk -F'|' '{ gsub(/^ +| +$/, "", $19); print $19; exit }' "$OUT/$sname/$method/row.md" 2>/dev/null)"; fi
+  done
+done
+if [[ $completed == 0 ]]; then echo "ERROR: no method completed ($reasons)" >&2; exit 1; fi

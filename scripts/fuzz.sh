@@ -26,7 +26,7 @@ while [ $# -gt 0 ]; do
     --seed) SEED="$2"; shift 2 ;;
     --build) BUILD="$2"; shift 2 ;;
     --report) REPORT="$2"; shift 2 ;;
-    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+    -h|--help) awk 'NR > 1 && /^set -e/ { exit } NR > 1' "$0"; exit 0 ;;  # the header
     *) TARGETS+=("$1"); shift ;;
   esac
 done

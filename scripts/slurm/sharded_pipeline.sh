@@ -26,7 +26,7 @@ while [ $# -gt 0 ]; do
     --extract_args) XARGS="$2"; shift 2 ;;
     --match_args) MARGS="$2"; shift 2 ;;
     --wait) WAIT=1; shift ;;
-    -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
+    -h|--help) awk 'NR > 1 && /^set -e/ { exit } NR > 1' "$0"; exit 0 ;;  # the header
     *) echo "sharded_pipeline.sh: unknown argument '$1'" >&2; exit 2 ;;
   esac
 done

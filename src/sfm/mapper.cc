@@ -52,7 +52,22 @@ MapperResult RunMapper(const MapperOptions& options) {
                                    std::to_string(threads), "--random_seed",
                                    std::to_string(options.random_seed)};
   args.insert(args.end(), options.extra_args.begin(), options.extra_args.end());
-  RunColmap(exe, args, log);
+  // The log is appended to: this run's part starts at its size now.
+  std::error_code size_ec;
+  const auto log_start = fs::exists(log) ? fs::file_size(log, size_ec) : 0;
+  const auto this_run = [&] { return ReadFileToString(log).substr(size_ec ? 0 : log_start); };
+  const char* const way_out =
+      ": no good initial image pair, also after COLMAP's own relaxations (try fewer "
+      "--Mapper.init_min_num_inliers, default 100, or a smaller --Mapper.init_min_tri_angle, "
+      "default 16; or more keypoints)";
+  try {
+    RunColmap(exe, args, log);
+  } catch (const Error& e) {
+    // COLMAP 3.8 exits 1 ("failed to create sparse model") when no model was started.
+    if (this_run().find(kNoInitialPairMessage) == std::string::npos) throw;
+    throw Error(Msg("colmap mapper reconstructed no model from ", options.database_path, way_out,
+                    "\n", e.what()));
+  }
 
   std::vector<fs::path> folders;
   for (const auto& e : fs::directory_iterator(options.output_path)) {
@@ -61,10 +76,20 @@ MapperResult RunMapper(const MapperOptions& options) {
   std::sort(folders.begin(), folders.end(), [](const fs::path& a, const fs::path& b) {
     return std::stoll(a.filename().string()) < std::stoll(b.filename().string());
   });
-  HDDNET_CHECK(!folders.empty(), "colmap mapper reconstructed no model from ",
-               options.database_path, " (command: ", FormatCommandLine(exe, args), "; log: ", log,
-               ")\n", TailOfFile(log));
   MapperResult result;
+  {
+    // The last search's verdict: a message before COLMAP's last relaxation was answered by it.
+    const std::string text = this_run();
+    const size_t last = text.rfind(kNoInitialPairMessage);
+    const size_t relaxed = text.rfind("Relaxing the initialization constraints");
+    result.no_initial_pair =
+        last != std::string::npos && (relaxed == std::string::npos || last > relaxed);
+  }
+  HDDNET_CHECK(!folders.empty(), "colmap mapper reconstructed no model from ",
+               options.database_path,
+               result.no_initial_pair ? way_out : "",
+               " (command: ", FormatCommandLine(exe, args), "; log: ", log, ")\n",
+               TailOfFile(log));
   for (const auto& f : folders) {
     result.models.push_back(AnalyzeModel(
         exe, f.string(), (fs::path(options.output_path) / ("model_analyzer_" + f.filename().string() + ".log")).string()));

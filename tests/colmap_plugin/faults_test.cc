@@ -338,9 +338,21 @@ void KillAndResume(const std::string& what, const fs::path& dir, const fs::path&
     if (!start.empty()) fs::copy_file(start, db);
     const std::string args = command + " --database_path " + Q(db);
     const int c = points.min_count + run * (points.max_count - points.min_count) / (kRuns - 1);
-    const double t = delay(rng);
+    double t = delay(rng);
     const fs::path log = dir / ("killed" + std::to_string(run) + ".log");
-    const bool was_killed = KillAtProgress(Spawn(args, log), log, points.marker, c, t);
+    // A run that finished before its kill tested nothing: it is retried from the same start
+    // with half the delay (under load a stage's time varies by tens of percent), up to 3
+    // times, and counts neither as a pass nor as a failure.
+    bool was_killed = false;
+    for (int attempt = 0; attempt < 4 && !was_killed; ++attempt, t /= 2) {
+      if (attempt > 0) {  // the database and its side files (journal, lock, state)
+        for (const auto& e : fs::directory_iterator(dir))
+          if (e.path().filename().string().rfind(db.filename().string(), 0) == 0) fs::remove(e.path());
+        if (!start.empty()) fs::copy_file(start, db);
+      }
+      was_killed = KillAtProgress(Spawn(args, log), log, points.marker, c, t);
+    }
+    if (!was_killed) t *= 2;  // the last delay tried
     killed += was_killed;
     const std::string at = Msg(c, " x '", points.marker, "' + ", t, " s");
     const std::vector<std::string> survivors = SurvivorsMentioning(db.string());

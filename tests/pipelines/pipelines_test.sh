@@ -45,6 +45,46 @@ done
 [[ $(grep -c '"random_seed": ' "$TMP/eth/results.json") == 6 ]] || fail "results.json lacks the seeds' models"
 [[ -s "$TMP/eth/scene/hddnet/pictures/matches_most.png" ]] || fail "no match picture"
 
+# Every model is reported: one model of all 8 views, none outside it.
+for m in sift_cut hddnet hddnet-sfm; do
+  r=$(row "$TMP/eth/results.md" scene "$m")
+  [[ "$(cell "$r" 19)" == 1:8/* && "$(cell "$r" 20)" == 0 ]] || fail "eth $m: models '$(cell "$r" 19)', outside '$(cell "$r" 20)'"
+done
+python3 -c 'import json, sys; r = json.load(open(sys.argv[1])); assert all(len(e["models"]) == 1 and e["models"][0]["registered_images"] == 8 and e["images_outside_largest"] == 0 for e in r), r' \
+  "$TMP/eth/results.json" || fail "results.json lacks the models"
+
+# A method that fails (SIFT's matcher, through a colmap wrapper that fails one command on
+# demand) gets its row and log; the other completes; the same command again keeps the
+# completed method and redoes the failed one.
+printf '%s\n' '#!/usr/bin/env bash' \
+  'if [[ "$1" == "${FAIL_COLMAP_COMMAND:-}" ]]; then echo "simulated failure of colmap $1" >&2; exit 1; fi' \
+  "exec \"$COLMAP\" \"\$@\"" > "$TMP/colmap_failing"
+chmod +x "$TMP/colmap_failing"
+eth_args=(--output_path "$TMP/eth_fail" --scenes "$TMP/scene" --methods "sift_cut hddnet"
+          --build_path "$BUILD" --max_num_features 1024 --max_image_size 640 --num_threads 1)
+HDDNET_COLMAP_EXECUTABLE="$TMP/colmap_failing" FAIL_COLMAP_COMMAND=exhaustive_matcher \
+  bash "$SRC/pipelines/eth_benchmark.sh" "${eth_args[@]}" > "$TMP/eth_fail.log" 2>&1 \
+  || { cat "$TMP/eth_fail.log"; fail "eth: a failed method made the run fail"; }
+[[ "$(cell "$(row "$TMP/eth_fail/results.md" scene sift_cut)" 18)" == failed:matching ]] || fail "eth_fail: sift_cut status"
+[[ "$(cell "$(row "$TMP/eth_fail/results.md" scene hddnet)" 18)" == ok ]] || fail "eth_fail: hddnet status"
+grep -q "simulated failure of colmap exhaustive_matcher" "$TMP/eth_fail/results.md" || fail "eth_fail: no log tail"
+hrow=$(row "$TMP/eth_fail/results.md" scene hddnet)
+HDDNET_COLMAP_EXECUTABLE="$TMP/colmap_failing" bash "$SRC/pipelines/eth_benchmark.sh" "${eth_args[@]}" \
+  > "$TMP/eth_fail2.log" 2>&1 || { cat "$TMP/eth_fail2.log"; fail "eth: rerun"; }
+grep -q "scene / hddnet: completed by an earlier run" "$TMP/eth_fail2.log" || fail "eth rerun did not keep hddnet"
+[[ "$(row "$TMP/eth_fail/results.md" scene hddnet)" == "$hrow" ]] || fail "eth rerun changed the kept row"
+[[ "$(cell "$(row "$TMP/eth_fail/results.md" scene sift_cut)" 18)" == ok ]] || fail "eth rerun: sift_cut not redone"
+if grep -q "## Failures" "$TMP/eth_fail/results.md"; then fail "eth rerun: a failure is still listed"; fi
+# COLMAP's mapper gives up (48 keypoints: no pair has the inliers to start a model): the
+# status says why, the report is written, and with nothing completed the exit is non-zero.
+if bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/eth_nopair" --scenes "$TMP/scene" \
+     --methods hddnet --build_path "$BUILD" --max_num_features 48 --max_image_size 640 \
+     --num_threads 1 > "$TMP/eth_nopair.log" 2>&1; then fail "eth: no model, yet exit 0"; fi
+[[ "$(cell "$(row "$TMP/eth_nopair/results.md" scene hddnet)" 18)" == "failed:mapper(nogoodinitialimagepair)" ]] \
+  || { cat "$TMP/eth_nopair/results.md"; fail "eth_nopair: status"; }
+grep -qF "ERROR: no method completed (scene / hddnet: failed: mapper (no good initial image pair))" "$TMP/eth_nopair.log" \
+  || { cat "$TMP/eth_nopair.log"; fail "eth_nopair: no reason"; }
+
 # --intrinsics ground_truth: every method's cameras are the truth's (sparse_gt/, PINHOLE),
 # marked known before verification, and the mapper keeps them (it refines them otherwise).
 bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/eth_gt" --scenes "$TMP/scene" \
@@ -120,15 +160,11 @@ stable() { grep '^| ring |' "$1" | awk -F'|' '{ print $2 "|" $3 "|" $4 "|" $5 "|
   stable "$TMP/loc_kill/ring/results.md"; stable "$TMP/loc/ring/results.md"; fail "rerun != uninterrupted run"; }
 
 # Partial data (generate_scene): reference view 1 and query view 8 from other scenes (they
-# match nothing), query view 5 a constant grey (no keypoints). A colmap wrapper fails one
-# stage on demand: SIFT fails at image_registrator and HDD-Net completes.
+# match nothing), query view 5 a constant grey (no keypoints). The colmap wrapper above
+# fails SIFT at image_registrator; HDD-Net completes.
 "$HDD" generate_scene --output_path "$TMP/partial" --num_images 12 --seed 3 \
   --constant_images 5 --unrelated_images 1,8 > /dev/null
 cp "$TMP/ring/par.txt" "$TMP/partial/par.txt"  # the same cameras
-printf '%s\n' '#!/usr/bin/env bash' \
-  'if [[ "$1" == "${FAIL_COLMAP_COMMAND:-}" ]]; then echo "simulated failure of colmap $1" >&2; exit 1; fi' \
-  "exec \"$COLMAP\" \"\$@\"" > "$TMP/colmap_failing"
-chmod +x "$TMP/colmap_failing"
 part_args=(--output_path "$TMP/loc_partial" --image_path "$TMP/partial/images"
            --ground_truth_cameras "$TMP/partial/par.txt" --max_num_features 1024 --num_threads 1
            --build_path "$BUILD" --scene partial)
@@ -172,6 +208,12 @@ grep -qF "ERROR: no method completed (hddnet: skipped: no trained model at $TMP/
   "$TMP/loc_none.log" || { cat "$TMP/loc_none.log"; fail "no reasons"; }
 [[ "$(cell "$(row "$TMP/loc_none/partial/results.md" partial "sift | native")" 16)" == failed:extraction ]] \
   || fail "no report when nothing completed"
+
+# -h prints each driver's whole header comment (everything above its `set -e`).
+for script in pipelines/eth_benchmark.sh pipelines/localisation.sh scripts/fuzz.sh scripts/slurm/sharded_pipeline.sh; do
+  n=$(grep -n -m1 '^set -e' "$SRC/$script" | cut -d: -f1)
+  [[ "$(bash "$SRC/$script" -h)" == "$(sed -n "2,$((n - 1))p" "$SRC/$script")" ]] || fail "$script -h is not its header"
+done
 
 # Bad input: a non-zero exit and a message that names it.
 if bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/bad" --scenes "$TMP/no-such-scene" \

@@ -30,6 +30,7 @@ class MapperTest : public ::testing::Test {
          "echo \"$@\" >> " << (dir_ / "args.txt").string() << "\n"
          "if [ \"$1\" = mapper ]; then\n"
          "  [ -n \"$FAKE_FAIL\" ] && { echo 'mapper exploded'; exit 1; }\n"
+         "  [ -n \"$FAKE_NO_PAIR\" ] && { echo '  => No good initial image pair found.'; exit $FAKE_NO_PAIR; }\n"
          "  while [ $# -gt 0 ]; do [ \"$1\" = --output_path ] && out=$2; shift; done\n"
          "  mkdir -p $out/0 $out/1; echo 3 > $out/0/n; echo 7 > $out/1/n; exit 0\n"
          "fi\n"
@@ -79,6 +80,27 @@ TEST_F(MapperTest, FailureNamesTheCommand) {
     EXPECT_NE(m.find("mapper --database_path"), std::string::npos) << m;
     EXPECT_NE(m.find("mapper exploded"), std::string::npos) << m;
   }
+}
+
+// COLMAP exits 0 without a model when no pair can start one: the error says why and how out.
+// (COLMAP 3.8 exits 1, "failed to create sparse model"; the fake also tries exit 0.)
+TEST_F(MapperTest, NoInitialPairIsNamedWithTheWayOut) {
+  for (const char* status : {"0", "1"}) {
+    SCOPED_TRACE(status);
+    ::setenv("FAKE_NO_PAIR", status, 1);
+    std::string m;
+    try {
+      RunMapper(o_);
+    } catch (const Error& e) {
+      m = e.what();
+    }
+    ::unsetenv("FAKE_NO_PAIR");
+    EXPECT_NE(m.find("no good initial image pair"), std::string::npos) << m;
+    EXPECT_NE(m.find("--Mapper.init_min_num_inliers"), std::string::npos) << m;
+  }
+  // With models, the flag alone (the driver reports it beside the models).
+  const MapperResult r = RunMapper(o_);
+  EXPECT_FALSE(r.no_initial_pair);
 }
 
 TEST_F(MapperTest, BadOptions) {
