@@ -7,8 +7,11 @@
 #   image-folder: real images to use instead (the first `images` files, as they are)
 # Environment: THREADS (2), SIZES ("1600x1200"), PRESETS ("default fast release"; an entry
 # may change options of its preset: "fast,max_image_size=896,strip_pixels=262144"),
-# FEATURES (2048). Whole process under /usr/bin/time: start-up, reading and database
-# writes included. Writes a Markdown table to stdout; every round is one row per method.
+# FEATURES (2048), ISAS ("native avx2": each HDD-Net preset once per instruction-set cap,
+# HDDNET_MAX_ISA, which also caps LibTorch and oneDNN: on this machine, an AVX2 machine's
+# code path; "native" = no cap). Whole process under /usr/bin/time: start-up, reading and
+# database writes included. Writes a Markdown table to stdout; every round is one row per
+# method.
 set -euo pipefail
 BUILD="${1:-build}"
 N="${2:-4}"
@@ -20,6 +23,7 @@ THREADS="${THREADS:-2}"
 SIZES="${SIZES:-1600x1200}"
 PRESETS="${PRESETS:-default fast release}"
 FEATURES="${FEATURES:-2048}"
+ISAS="${ISAS:-native avx2}"
 WORK="$(mktemp -d)"
 trap 'rm -rf "$WORK"' EXIT
 MODEL_ARGS=()
@@ -32,8 +36,8 @@ elif [ ! -f models/hddnet_default.hddnet ]; then
 fi
 TIME() { /usr/bin/time -f "%e %M" -o "$WORK/time" "$@" > "$WORK/log" 2>&1 || { cat "$WORK/log"; exit 1; }; cat "$WORK/time"; }
 
-echo "| image size | round | method | s / image | peak RSS (MB) | time vs COLMAP SIFT |"
-echo "|---|---|---|---|---|---|"
+echo "| image size | round | method | ISA cap | s / image | peak RSS (MB) | time vs COLMAP SIFT |"
+echo "|---|---|---|---|---|---|---|"
 for SIZE in $SIZES; do
   W="${SIZE%x*}"; H="${SIZE#*x}"
   IMAGES="$WORK/$SIZE/images"
@@ -49,19 +53,22 @@ for SIZE in $SIZES; do
     read -r SIFT_S SIFT_KB < <(TIME colmap feature_extractor --database_path "$WORK/sift.db" \
         --image_path "$IMAGES" --SiftExtraction.use_gpu 0 \
         --SiftExtraction.num_threads "$THREADS" --SiftExtraction.max_num_features "$FEATURES")
-    printf "| %s | %d | COLMAP SIFT (CPU) | %.2f | %d | 1.00 |\n" "$SIZE" "$ROUND" \
+    printf "| %s | %d | COLMAP SIFT (CPU) | - | %.2f | %d | 1.00 |\n" "$SIZE" "$ROUND" \
         "$(echo "$SIFT_S / $N" | bc -l)" $((SIFT_KB / 1024))
+    for ISA in $ISAS; do
     for SPEC in $PRESETS; do
       # SPEC: a preset, then options of it to change: "fast,max_image_size=896".
       IFS=, read -r -a PARTS <<< "$SPEC"
       PRESET="${PARTS[0]}"; EXTRA=()
       for KV in "${PARTS[@]:1}"; do EXTRA+=(--HDDNetExtraction."${KV%%=*}" "${KV#*=}"); done
-      read -r S KB < <(TIME "$HC" feature_extractor --database_path "$WORK/hddnet_$SPEC.db" \
+      CAP=(); [ "$ISA" = native ] || CAP=(env HDDNET_MAX_ISA="$ISA")
+      read -r S KB < <(TIME "${CAP[@]}" "$HC" feature_extractor --database_path "$WORK/hddnet_${ISA}_$SPEC.db" \
           --image_path "$IMAGES" "${MODEL_ARGS[@]}" --HDDNetExtraction.preset "$PRESET" \
           --HDDNetExtraction.num_threads "$THREADS" --HDDNetExtraction.max_num_features "$FEATURES" \
           "${EXTRA[@]}")
-      printf "| %s | %d | hddnet, preset %s | %.2f | %d | %.2f |\n" "$SIZE" "$ROUND" "$SPEC" \
-          "$(echo "$S / $N" | bc -l)" $((KB / 1024)) "$(echo "$S / $SIFT_S" | bc -l)"
+      printf "| %s | %d | hddnet, preset %s | %s | %.2f | %d | %.2f |\n" "$SIZE" "$ROUND" "$SPEC" \
+          "$ISA" "$(echo "$S / $N" | bc -l)" $((KB / 1024)) "$(echo "$S / $SIFT_S" | bc -l)"
+    done
     done
   done
 done

@@ -21,6 +21,7 @@
 #include "features/extractor.h"
 #include "image/bitmap.h"
 #include "training/op_profile.h"
+#include "util/cpu_isa.h"
 #include "util/allocator.h"
 #include "util/error.h"
 #include "util/timer.h"
@@ -28,6 +29,7 @@
 int main(int argc, char** argv) {
   using namespace hddnet;
   ConfigureAllocatorForLargeTensors();
+  ApplyIsaCapToLibraries();  // HDDNET_MAX_ISA, before LibTorch's first use
   std::string image_path;
   int width = 1600, height = 1200, repeat = 3;
   bool profile = true;

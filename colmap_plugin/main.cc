@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "colmap_plugin/commands.h"
+#include "util/cpu_isa.h"
 
 #ifdef HDDNET_NETS_HELPER
 #define NETS_COMMAND(fn) fn
@@ -151,6 +152,14 @@ int main(int argc, char** argv) {
   // of a write; ignored, the write fails with EFBIG, SQLite rolls the transaction back and
   // the user gets an error naming the database.
   std::signal(SIGXFSZ, SIG_IGN);
+  // HDDNET_MAX_ISA: our kernels read it themselves; LibTorch and oneDNN need their own
+  // variables before their first use (the nets helper inherits them).
+  try {
+    hddnet::ApplyIsaCapToLibraries();
+  } catch (const std::exception& e) {
+    std::cerr << "ERROR: " << e.what() << "\n";
+    return 2;
+  }
   if (argc < 2 || !std::strcmp(argv[1], "help") || !std::strcmp(argv[1], "-h") ||
       !std::strcmp(argv[1], "--help")) {
     return PrintHelp();

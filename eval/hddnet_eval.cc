@@ -13,6 +13,7 @@
 #include "evaluation/homography_eval.h"
 #include "evaluation/methods.h"
 #include "evaluation/report.h"
+#include "util/cpu_isa.h"
 #include "util/error.h"
 #include "util/misc.h"
 #include "util/timer.h"
@@ -209,6 +210,7 @@ int main(int argc, char** argv) {
   if (argc < 2) return hddnet::Usage();
   const std::string command = argv[1];
   try {
+    hddnet::ApplyIsaCapToLibraries();  // before LibTorch's first use (util/cpu_isa.h)
     if (command == "homography") return hddnet::RunHomography(argc - 1, argv + 1);
     if (command == "-h" || command == "--help") {
       hddnet::Usage();

@@ -6,12 +6,14 @@
 
 #include "training/trainer.h"
 #include "util/allocator.h"
+#include "util/cpu_isa.h"
 #include "util/error.h"
 
 int main(int argc, char** argv) {
   // Before any allocation of note: keep freed pages (perf-anchors.md, training step cost).
   hddnet::ConfigureAllocatorForLargeTensors();
   try {
+    hddnet::ApplyIsaCapToLibraries();  // before LibTorch's first use (util/cpu_isa.h)
     const std::vector<std::string> args(argv + 1, argv + argc);
     const hddnet::training::TrainCommandLine cl = hddnet::training::ParseTrainCommandLine(args);
     if (cl.help || args.empty()) {

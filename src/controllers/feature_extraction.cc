@@ -16,6 +16,7 @@
 #include "image/camera_models.h"
 #include "image/image_list.h"
 #include "nets/model_file.h"
+#include "util/cpu_isa.h"
 #include "util/error.h"
 #include "util/misc.h"
 #include "util/timer.h"
@@ -154,7 +155,9 @@ class Extraction {
 
     const std::vector<Plan> plans = MakePlans(names);
     log_ << "Extracting " << plans.size() << " of " << names.size() << " images with "
-         << extractor_->descriptor_type() << " (model " << extractor_->model_info().path << ")\n";
+         << extractor_->descriptor_type() << " (model " << extractor_->model_info().path << "; "
+         << o_.extraction.ResolvedPrecision() << (o_.extraction.use_gpu ? " on the GPU" : "")
+         << ", kernels up to " << CpuIsaName(MaxCpuIsa()) << ")\n";
     Timer timer;
     std::vector<Pending> batch;
     std::future<LoadedImage> next;

@@ -11,6 +11,7 @@
 #include "nets/autocast.h"
 #include "nets/hddnet.h"
 #include "nets/model_file.h"
+#include "util/cpu_isa.h"
 #include "util/allocator.h"
 #include "util/error.h"
 #include "util/misc.h"
@@ -63,6 +64,11 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
                 << info_.UntrainedParts() << "; features are not meaningful\n";
     }
     bf16_ = options_.ResolvedPrecision() == "bf16";
+    // A capped oneDNN has no bf16 convolution: every image would fail later, one by one.
+    HDDNET_CHECK(!bf16_ || options_.use_gpu || OneDnnCapAllowsBf16(OneDnnIsaCap()),
+                 "--HDDNetExtraction.precision bf16: oneDNN is capped at '", OneDnnIsaCap(),
+                 "' (ONEDNN_MAX_CPU_ISA / DNNL_MAX_CPU_ISA, or HDDNET_MAX_ISA), which has no bf16 "
+                 "convolutions; use --HDDNetExtraction.precision auto or fp32");
     model_->eval();
     model_->descriptor->set_strip_pixels(options_.strip_pixels);
     nets::FoldBatchNorm(model_);

@@ -7,6 +7,7 @@
 #include <limits>
 #include <thread>
 
+#include "util/cpu_isa.h"
 #include "util/error.h"
 #include "util/misc.h"
 
@@ -323,13 +324,13 @@ bool MatcherSimdSupported(MatcherSimd simd) {
   switch (simd) {
     case MatcherSimd::kAvx512:
 #ifdef HDDNET_MATCHER_X86
-      return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("fma");
+      return CpuIsaAllowed(CpuIsa::kAvx512) && __builtin_cpu_supports("fma");
 #else
       return false;
 #endif
     case MatcherSimd::kAvx2:
 #ifdef HDDNET_MATCHER_X86
-      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+      return CpuIsaAllowed(CpuIsa::kAvx2);
 #else
       return false;
 #endif

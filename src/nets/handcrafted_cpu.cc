@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <vector>
 
+#include "util/cpu_isa.h"
+
 namespace hddnet::nets {
 
 namespace {
@@ -126,7 +128,7 @@ void PoolPaper(const float* const* src, int n, int64_t w, float* __restrict o_h,
 }
 
 bool UseBlockedKernel(int nk) {
-  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  static const bool avx512 = CpuIsaAllowed(CpuIsa::kAvx512);
   return avx512 && nk % kFilterBlock == 0;
 }
 

@@ -8,6 +8,7 @@
 #include <memory>
 #include <vector>
 
+#include "util/cpu_isa.h"
 #include "util/error.h"
 
 namespace hddnet::nets {
@@ -237,7 +238,7 @@ torch::Tensor Run(const torch::Tensor& x, const torch::Tensor& weight, const tor
 }  // namespace
 
 bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight) {
-  static const bool avx512 = __builtin_cpu_supports("avx512f");
+  static const bool avx512 = CpuIsaAllowed(CpuIsa::kAvx512);
   return avx512 && x.device().is_cpu() && x.scalar_type() == torch::kFloat32 && x.dim() == 4 &&
          !(torch::GradMode::is_enabled() && (x.requires_grad() || weight.requires_grad())) &&
          weight.scalar_type() == torch::kFloat32 && weight.dim() == 4 &&

@@ -1,5 +1,6 @@
 add_library(hddnet_util STATIC
   allocator.cc
+  cpu_isa.cc
   hash.cc
   misc.cc
   shard.cc

@@ -1,9 +1,5 @@
 #include "util/misc.h"
 
-#if defined(__x86_64__) || defined(__i386__)
-#include <cpuid.h>
-#endif
-
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -17,6 +13,7 @@
 #include <thread>
 #include <unistd.h>
 
+#include "util/cpu_isa.h"
 #include "util/error.h"
 
 namespace hddnet {
@@ -34,17 +31,7 @@ int ResolveNumThreads(int requested, int max_useful) {
   return std::max(1, std::min(n, max_useful));
 }
 
-bool CpuHasNativeBf16() {
-#if defined(__x86_64__) || defined(__i386__)
-  __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512bf16")) return true;
-  // AMX-BF16 from CPUID leaf 7 (EDX bit 22): clang 14's __builtin_cpu_supports lacks it.
-  unsigned a = 0, b = 0, c = 0, d = 0;
-  return __get_cpuid_count(7, 0, &a, &b, &c, &d) && ((d >> 22) & 1u);
-#else
-  return false;
-#endif
-}
+bool CpuHasNativeBf16() { return NativeBf16Allowed(); }
 
 std::string FormatDouble(double v) {
   char buf[64];  // std::to_chars' shortest form: fixed or scientific, whichever is shorter

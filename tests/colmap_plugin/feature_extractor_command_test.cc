@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 
+#include "database/database.h"
 #include "synth/texture.h"
 #include "testing/blob_model.h"
 #include "testing/run_command.h"
@@ -131,6 +132,60 @@ TEST(HddnetColmapCommand, ExitStatusReflectsTheRun) {
   r = RunHddnetColmap("feature_extractor --image_path " + (root / "images").string() + common);
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_NE(r.out.find("bad.png"), std::string::npos) << r.out;
+}
+
+// HDDNET_MAX_ISA=avx2 runs the code path of an AVX2 machine (LibTorch's convolutions where our
+// AVX-512 kernels would run, LibTorch and oneDNN capped too): the same keypoints as the full
+// path, in float. oneDNN capped below bf16 makes "precision auto" choose float: with bf16 it
+// failed every image (issue 31). A bad cap is refused before anything runs.
+TEST(HddnetColmapCommand, IsaCapRunsTheCappedPathWithTheSameKeypoints) {
+  const fs::path root = fs::path(HDDNET_TEST_TMP_DIR) / "colmap_plugin_isa";
+  fs::remove_all(root);
+  fs::create_directories(root / "images");
+  for (int i = 0; i < 2; ++i)
+    cv::imwrite((root / "images" / ("i" + std::to_string(i) + ".png")).string(),
+                synth::MakeTexture(160, 120, 70 + i));
+  const std::string model = (root / "blob.hddnet").string();
+  testing::WriteBlobDetectorModel(model);
+  const auto run = [&](const std::string& env, const std::string& db, const std::string& extra) {
+    return testing::RunCommand(env + " " + HDDNET_COLMAP_EXE + " feature_extractor --image_path " +
+                               (root / "images").string() + " --database_path " +
+                               (root / db).string() + " --HDDNetExtraction.model_path " + model +
+                               " --HDDNetExtraction.allow_untrained_model 1 " + extra);
+  };
+  auto r = run("env", "full.db", "--HDDNetExtraction.precision fp32");
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = run("env HDDNET_MAX_ISA=avx2", "capped.db", "--HDDNetExtraction.precision fp32");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(r.out.find("kernels up to avx2") != std::string::npos ||
+              r.out.find("kernels up to generic") != std::string::npos) << r.out;
+  {
+    const auto full = Database::Open((root / "full.db").string());
+    const auto capped = Database::Open((root / "capped.db").string());
+    for (const char* name : {"i0.png", "i1.png"}) {
+      SCOPED_TRACE(name);
+      const FeatureKeypoints a = full->ReadKeypoints(full->ReadImageWithName(name)->image_id);
+      const FeatureKeypoints b = capped->ReadKeypoints(capped->ReadImageWithName(name)->image_id);
+      ASSERT_GT(a.size(), 10u);
+      ASSERT_EQ(a.size(), b.size());
+      size_t same = 0;
+      for (size_t k = 0; k < a.size(); ++k)
+        same += std::abs(a[k].x - b[k].x) < 1e-3f && std::abs(a[k].y - b[k].y) < 1e-3f;
+      EXPECT_GE(same, a.size() - 1) << "float rounding may swap one tie, not more";
+    }
+  }
+  r = run("env ONEDNN_MAX_CPU_ISA=AVX2", "auto.db", "");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("; fp32, kernels up to"), std::string::npos) << r.out;
+  // bf16 asked for explicitly under that cap: refused once, naming the cap, nothing written.
+  r = run("env ONEDNN_MAX_CPU_ISA=AVX2", "bf16.db", "--HDDNetExtraction.precision bf16");
+  EXPECT_NE(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("oneDNN is capped at 'AVX2'"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("could not create a primitive"), std::string::npos) << r.out;
+  r = run("env HDDNET_MAX_ISA=sse9", "bad.db", "");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("HDDNET_MAX_ISA"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(root / "bad.db"));
 }
 
 }  // namespace
