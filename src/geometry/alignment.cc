@@ -215,21 +215,45 @@ std::vector<MiddleburyCamera> ReadMiddleburyParFile(const std::string& path) {
   return out;
 }
 
-NamedPoses ReadGroundTruthPoses(const std::string& path) {
+GroundTruthFormat DetectGroundTruthFormat(const std::string& path) {
   namespace fs = std::filesystem;
   HDDNET_CHECK(fs::exists(path), "ground truth ", path, " does not exist");
   if (fs::is_regular_file(path)) {
-    // Middlebury names its parameter files <scene>_par.txt.
-    const std::string name = fs::path(path).filename().string();
-    if (name.size() > 8 && name.compare(name.size() - 8, 8, "_par.txt") == 0) {
+    // Middlebury's files start with the camera count; an images.txt with '#' comments or
+    // an image line of ten fields.
+    std::ifstream in(path);
+    std::string line;
+    while (std::getline(in, line) && line.find_first_not_of(" \t\r") == std::string::npos) {
+    }
+    std::istringstream ls(line);
+    long count = -1;
+    std::string rest;
+    return (ls >> count) && count >= 0 && !(ls >> rest) ? GroundTruthFormat::kMiddleburyPar
+                                                        : GroundTruthFormat::kColmapImagesText;
+  }
+  if (fs::exists(fs::path(path) / "images.txt") || fs::exists(fs::path(path) / "images.bin"))
+    return GroundTruthFormat::kColmapModel;
+  return GroundTruthFormat::kStrechaFolder;
+}
+
+NamedPoses ReadGroundTruthPoses(const std::string& path) {
+  namespace fs = std::filesystem;
+  switch (DetectGroundTruthFormat(path)) {
+    case GroundTruthFormat::kMiddleburyPar: {
       NamedPoses poses;
       for (const MiddleburyCamera& c : ReadMiddleburyParFile(path)) poses[c.name] = c.pose;
       return poses;
     }
-    return ReadColmapImagesText(path);
+    case GroundTruthFormat::kColmapImagesText:
+      return ReadColmapImagesText(path);
+    case GroundTruthFormat::kColmapModel:
+      HDDNET_CHECK(fs::is_regular_file(fs::path(path) / "images.txt"), "ground truth ", path,
+                   " is a binary COLMAP model: convert it to text first (colmap model_converter "
+                   "--input_path ", path, " --output_path DIR --output_type TXT)");
+      return ReadColmapImagesText((fs::path(path) / "images.txt").string());
+    case GroundTruthFormat::kStrechaFolder:
+      break;
   }
-  if (fs::is_regular_file(fs::path(path) / "images.txt"))
-    return ReadColmapImagesText((fs::path(path) / "images.txt").string());
   return ReadStrechaCameras(path);
 }
 

@@ -83,8 +83,19 @@ std::vector<MiddleburyCamera> ReadMiddleburyParFile(const std::string& path);
 // line of points per image). Throws Error naming the file and line on bad input.
 NamedPoses ReadColmapImagesText(const std::string& images_txt);
 
-// Ground truth from `path`: a folder of Strecha *.camera files, a COLMAP text model folder
-// (images.txt), a Middlebury *_par.txt file or an images.txt file.
+// What a ground-truth path holds, by one set of rules for every reader of ground truth
+// (model_analyzer, set_intrinsics, localization_split, localization_evaluator):
+//  - a file whose first line is a number alone: a Middlebury parameter file (*_par.txt);
+//  - any other file: a COLMAP images.txt (poses only);
+//  - a folder with images.txt or images.bin: a COLMAP model (text or binary);
+//  - any other folder: Strecha *.camera files.
+// Throws Error naming the path when it does not exist.
+enum class GroundTruthFormat { kMiddleburyPar, kColmapImagesText, kColmapModel, kStrechaFolder };
+GroundTruthFormat DetectGroundTruthFormat(const std::string& path);
+
+// Ground-truth poses from `path` (DetectGroundTruthFormat). A binary COLMAP model is an
+// error that says how to convert it (poses only need its text form here; the readers with
+// intrinsics, localization/benchmark_split.h, read both).
 NamedPoses ReadGroundTruthPoses(const std::string& path);
 
 // JSON object of the summary values and, under "per_image", each image's errors.

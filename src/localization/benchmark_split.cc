@@ -50,15 +50,21 @@ std::vector<ReferenceImage> ReadMiddleburyPar(const std::string& path, const std
 
 std::vector<ReferenceImage> ReadGroundTruthCameras(const std::string& ground_truth_path,
                                                    const std::string& image_path) {
-  HDDNET_CHECK(fs::exists(ground_truth_path), "ground truth ", ground_truth_path, " does not exist");
   std::vector<ReferenceImage> out;
-  if (fs::is_regular_file(ground_truth_path)) {
-    out = ReadMiddleburyPar(ground_truth_path, image_path);
-  } else if (fs::exists(fs::path(ground_truth_path) / "cameras.txt") ||
-             fs::exists(fs::path(ground_truth_path) / "cameras.bin")) {
-    out = ReadReferenceImages(ground_truth_path, "");
-  } else {
-    out = ReadStrechaFolder(ground_truth_path);
+  switch (DetectGroundTruthFormat(ground_truth_path)) {  // the rules model_analyzer's reader uses
+    case GroundTruthFormat::kMiddleburyPar:
+      out = ReadMiddleburyPar(ground_truth_path, image_path);
+      break;
+    case GroundTruthFormat::kColmapModel:
+      out = ReadReferenceImages(ground_truth_path, "");
+      break;
+    case GroundTruthFormat::kColmapImagesText:
+      throw Error(Msg("ground truth ", ground_truth_path,
+                      " is a COLMAP images.txt: it has poses but no intrinsics; give the model "
+                      "folder (with cameras.txt)"));
+    case GroundTruthFormat::kStrechaFolder:
+      out = ReadStrechaFolder(ground_truth_path);
+      break;
   }
   std::sort(out.begin(), out.end(), [](const ReferenceImage& a, const ReferenceImage& b) {
     return a.intrinsics.name < b.intrinsics.name;

@@ -128,6 +128,41 @@ TEST(Alignment, ReadsStrechaAndColmapGroundTruth) {
   EXPECT_THROW(ReadGroundTruthPoses((dir / "missing").string()), Error);
 }
 
+// One set of rules for every ground-truth reader: a file is Middlebury's when its first
+// line is a count alone (whatever its name), else an images.txt; a folder is a COLMAP model
+// when it has images.txt or images.bin, else Strecha's.
+TEST(Alignment, DetectsTheGroundTruthFormatByOneSetOfRules) {
+  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "geometry" / "gt_detect";
+  fs::remove_all(dir);
+  fs::create_directories(dir / "text_model");
+  fs::create_directories(dir / "binary_model");
+  fs::create_directories(dir / "strecha");
+  std::ofstream(dir / "par.txt") << "\n1\nb.png 1 0 0 0 1 0 0 0 1 1 0 0 0 1 0 0 0 1 0 0 1\n";
+  std::ofstream(dir / "images.txt") << "# Image list\n1 1 0 0 0 1 2 3 1 a.png\n\n";
+  std::ofstream(dir / "text_model" / "images.txt") << "";
+  std::ofstream(dir / "binary_model" / "images.bin") << "";
+  std::ofstream(dir / "strecha" / "0001.jpg.camera") << "";
+  EXPECT_EQ(DetectGroundTruthFormat((dir / "par.txt").string()), GroundTruthFormat::kMiddleburyPar);
+  EXPECT_EQ(DetectGroundTruthFormat((dir / "images.txt").string()), GroundTruthFormat::kColmapImagesText);
+  EXPECT_EQ(DetectGroundTruthFormat((dir / "text_model").string()), GroundTruthFormat::kColmapModel);
+  EXPECT_EQ(DetectGroundTruthFormat((dir / "binary_model").string()), GroundTruthFormat::kColmapModel);
+  EXPECT_EQ(DetectGroundTruthFormat((dir / "strecha").string()), GroundTruthFormat::kStrechaFolder);
+  // A parameter file not named *_par.txt is read as one (it was parsed as an images.txt).
+  EXPECT_EQ(ReadGroundTruthPoses((dir / "par.txt").string()).size(), 1u);
+  try {
+    ReadGroundTruthPoses((dir / "binary_model").string());
+    ADD_FAILURE() << "a binary model was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("model_converter"), std::string::npos) << e.what();
+  }
+  try {
+    DetectGroundTruthFormat((dir / "missing").string());
+    ADD_FAILURE() << "a missing path was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find((dir / "missing").string()), std::string::npos) << e.what();
+  }
+}
+
 // Middlebury's *_par.txt (count, then name K R t with P = K [R | t]): poses as given,
 // world-to-camera; errors name the file and line.
 TEST(Alignment, ReadsMiddleburyGroundTruth) {

@@ -118,6 +118,10 @@ TEST(ReadGroundTruthCamerasTest, MiddleburyErrors) {
   // A path that does not exist.
   e = ErrorText([&] { ReadGroundTruthCameras(dir + "/nothing", d.image_dir); });
   EXPECT_NE(e.find(dir + "/nothing"), std::string::npos) << e;
+  // An images.txt alone: poses, no intrinsics.
+  const std::string images_txt = test::WriteText(dir + "/images.txt", "# x\n1 1 0 0 0 0 0 0 1 a.png\n\n");
+  e = ErrorText([&] { ReadGroundTruthCameras(images_txt, d.image_dir); });
+  EXPECT_NE(e.find("no intrinsics"), std::string::npos) << e;
 }
 
 TEST(SplitCamerasTest, EveryThirdViewFromOffsetTwo) {
