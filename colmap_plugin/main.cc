@@ -16,7 +16,10 @@
 #include <vector>
 
 #include "colmap_plugin/commands.h"
+#include "nets/model_format.h"
 #include "util/cpu_isa.h"
+#include "util/hash.h"
+#include "util/misc.h"
 
 #ifdef HDDNET_NETS_HELPER
 #define NETS_COMMAND(fn) fn
@@ -103,11 +106,29 @@ const std::vector<Command>& Commands() {
   return commands;
 }
 
+// --version: the project's version and the default model a run would load, by its hash
+// (the model card's and the databases' identifier of a model).
+int PrintVersion() {
+  std::cout << "hddnet_colmap " << HDDNET_VERSION << "\n";
+  const std::string model = hddnet::FindDefaultModelFile(hddnet::nets::kDefaultModelFileName);
+  if (model.empty()) {
+    std::cout << "default model: none found (models/" << hddnet::nets::kDefaultModelFileName
+              << " of the build or install tree)\n";
+    return 0;
+  }
+  try {
+    std::cout << "default model: " << model << " (hash " << hddnet::HashFile(model) << ")\n";
+  } catch (const std::exception& e) {
+    std::cout << "default model: " << model << " (unreadable: " << e.what() << ")\n";
+  }
+  return 0;
+}
+
 int PrintHelp() {
   std::cout << "hddnet_colmap " << HDDNET_VERSION
             << " -- HDD-Net features for COLMAP (CPU)\n\n"
             << "Usage:\n  hddnet_colmap <command> [options]\n  hddnet_colmap <command> -h\n\n"
-            << "Commands:\n  help\n";
+            << "Commands:\n  help\n  version  -- this version and the default model's hash\n";
   for (const auto& c : Commands()) std::cout << "  " << c.name << "  -- " << c.help << "\n";
   return 0;
 }
@@ -164,6 +185,7 @@ int main(int argc, char** argv) {
       !std::strcmp(argv[1], "--help")) {
     return PrintHelp();
   }
+  if (!std::strcmp(argv[1], "--version") || !std::strcmp(argv[1], "version")) return PrintVersion();
   for (const auto& c : Commands()) {
     if (c.name != std::string(argv[1])) continue;
     if (c.run) return c.run(argc - 1, argv + 1);

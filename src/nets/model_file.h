@@ -18,8 +18,4 @@ void SaveModelFile(const std::string& path, HDDNet& model,
 ModelFileInfo ReadModelFileInfo(const std::string& path);
 HDDNet LoadModelFile(const std::string& path, ModelFileInfo* info = nullptr);
 
-// The default model's file name, searched in the build tree's and the install tree's
-// models/ folder (util/misc.h FindDefaultModelFile).
-constexpr const char* kDefaultModelFileName = "hddnet_default.hddnet";
-
 }  // namespace hddnet::nets

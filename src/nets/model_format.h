@@ -15,6 +15,11 @@
 
 namespace hddnet::nets {
 
+// The default model's file name, searched in the build tree's and the install tree's
+// models/ folder (util/misc.h FindDefaultModelFile). Here, not in model_file.h, so that
+// the LibTorch-free hddnet_colmap can name it (--version).
+constexpr const char* kDefaultModelFileName = "hddnet_default.hddnet";
+
 struct ModelFileInfo {
   std::string path;
   std::string hash;  // FNV-1a 64 of the file's bytes

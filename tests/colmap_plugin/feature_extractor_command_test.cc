@@ -5,9 +5,11 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "database/database.h"
+#include "nets/model_format.h"
 #include "synth/texture.h"
 #include "testing/blob_model.h"
 #include "testing/run_command.h"
+#include "util/hash.h"
 #include "util/misc.h"
 
 namespace hddnet {
@@ -132,6 +134,19 @@ TEST(HddnetColmapCommand, ExitStatusReflectsTheRun) {
   r = RunHddnetColmap("feature_extractor --image_path " + (root / "images").string() + common);
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_NE(r.out.find("bad.png"), std::string::npos) << r.out;
+}
+
+TEST(HddnetColmapCommand, VersionNamesTheVersionAndTheDefaultModelsHash) {
+  const auto r = RunHddnetColmap("--version");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find(std::string("hddnet_colmap ") + HDDNET_VERSION + "\n"), std::string::npos) << r.out;
+  const std::string model = FindDefaultModelFile(nets::kDefaultModelFileName);
+  if (model.empty()) {
+    EXPECT_NE(r.out.find("default model: none found"), std::string::npos) << r.out;
+  } else {
+    EXPECT_NE(r.out.find("(hash " + HashFile(model) + ")"), std::string::npos) << r.out;
+  }
+  EXPECT_EQ(RunHddnetColmap("version").out, r.out);
 }
 
 // HDDNET_MAX_ISA=avx2 runs the code path of an AVX2 machine (LibTorch's convolutions where our
