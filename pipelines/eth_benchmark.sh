@@ -9,7 +9,7 @@
 #       [--build_path build] [--max_num_features 2048] [--max_image_size 1600]
 #       [--model_path models/hddnet_default.hddnet] [--num_threads N]
 #       [--allow_untrained_model 0|1]   (smoke runs only: the row is labelled UNTRAINED)
-#       [--preset default|release|fast|sfm]  (HDD-Net extraction preset, README)
+#       [--preset default|release|fast|sfm]  (HDD-Net extraction preset, docs/extraction.md)
 #       [--matching_options "--HDDNetMatching.max_ratio 1 ..."]  (HDD-Net matcher options)
 #       [--extraction_options "--HDDNetExtraction.nms_size 9 ..."]  (HDD-Net extractor options)
 #       [--seeds K]   (matching (SIFT), verification and mapper K times on the same

@@ -3,7 +3,7 @@
 # output folder (run with ground truth, so model_analyzer printed each image's camera),
 # the estimated focal length and first distortion parameter against the ground truth's,
 # and which images carry the pose errors. Issue: why are self-calibrated pose errors
-# above SIFT's when the keypoints are better localised (README, "Pose errors")?
+# above SIFT's when the keypoints are better localised (README, "Known limitations")?
 #
 # Usage: pipelines/per_image_cameras.sh OUT [--true_focal F]  > table.md
 #   OUT: an eth_benchmark.sh --output_path; reads OUT/<scene>/<method>/analysis*.txt

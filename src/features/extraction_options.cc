@@ -98,7 +98,7 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
     // 0.31x the pixels of a 1600 px image: 0.90-0.96x COLMAP SIFT's time there, where
     // 1024 took 1.10-1.17x (bench/results/extraction-2026-12-18.md). One descriptor pass
     // on the full image instead cost viewpoint and blur accuracy for about the same time
-    // (README, presets).
+    // (docs/extraction.md, "Extraction presets").
     max_image_size = 896;
   } else if (name == "sfm") {
     // One keypoint per place across the pyramid: more distinct places for the same

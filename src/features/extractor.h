@@ -28,7 +28,7 @@ struct HDDNetExtractionOptions {
   bool use_gpu = false;  // only when built against a CUDA LibTorch
   // Extraction pyramid: factor sqrt(2), 5 levels down. The release also computes one
   // level up (x sqrt(2), twice the image's area); with the models trained here that level
-  // costs half of the work and lowers accuracy (README, "Extraction presets"), so the
+  // costs half of the work and lowers accuracy (docs/extraction.md, "Extraction presets"), so the
   // default has none.
   double pyramid_factor = 1.4142135623730951;
   int num_levels_down = 5;
@@ -51,7 +51,7 @@ struct HDDNetExtractionOptions {
   // "fp32", "bf16" (the networks' convolutions in bfloat16, CPU autocast: fast with
   // AVX512-BF16 or AMX, emulated and slow without), or "auto": bf16 where the CPU has
   // AVX512-BF16 or AMX-BF16, else fp32. On Oxford-affine bf16 changed no group's MMA by
-  // more than 0.001 (README, "Extraction presets").
+  // more than 0.001 (docs/extraction.md, "Extraction presets").
   std::string precision = "auto";
   // The precision "auto" resolves to on this machine ("fp32" or "bf16").
   std::string ResolvedPrecision() const;
@@ -68,7 +68,7 @@ struct HDDNetExtractionOptions {
   // image's budget needs. 0: nms_size at every size (the release). EffectiveNmsSize.
   // 2400 against 1600 (windows 11 / 15 at 1600 px, 5 / 7 at 640, 5-7 / 7-9 on
   // Oxford's 765-1000 px): more points and lower pose errors on templeRing and Herz-Jesu,
-  // Oxford equal, Fountain 1 % fewer points (README, "Keypoints only where there is
+  // Oxford equal, Fountain 1 % fewer points (docs/extraction.md, "Keypoints only where there is
   // signal").
   int nms_reference_size = 2400;
   static constexpr int kMinNmsSize = 5;
@@ -95,7 +95,7 @@ struct HDDNetExtractionOptions {
   // image in [0, 1], divided by its maximum), when it passes SIFT's edge test on the
   // score's Hessian with ratio edge_ratio, and when its score is at least min_score_ratio
   // x the image's best peak score. 0 switches a test off (all 0: the release). Measured
-  // on Oxford-affine, ETH and templeRing (README, "Keypoints only where there is signal").
+  // on Oxford-affine, ETH and templeRing (docs/extraction.md, "Keypoints only where there is signal").
   double min_contrast = 0.01;
   double min_contrast_noise_ratio = 0.0;
   double edge_ratio = 10.0;  // SIFT's (Lowe 2004; COLMAP's edge_threshold)

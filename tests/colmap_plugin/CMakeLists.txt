@@ -25,3 +25,8 @@ hddnet_add_test(colmap_plugin_faults_test
   faults_test.cc
   LIBS hddnet_database hddnet_util SQLite::SQLite3)
 add_dependencies(colmap_plugin_faults_test hddnet_colmap)
+
+# The generated command reference (docs/commands.md) matches the executable's help.
+add_test(NAME Docs.CommandsReferenceMatchesTheHelp
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/commands_doc_test.sh ${CMAKE_BINARY_DIR}
+                 ${PROJECT_SOURCE_DIR})

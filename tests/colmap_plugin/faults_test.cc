@@ -4,7 +4,7 @@
 // half-written image or pair, and a rerun must give exactly the uninterrupted result.
 //
 // Every test prints a "FAULT" line (class, runs, what the database held) that
-// README's robustness table quotes.
+// the robustness table (docs/robustness.md) quotes.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sqlite3.h>
