@@ -9,8 +9,8 @@ namespace po = boost::program_options;
 
 namespace hddnet {
 
-OptionManager::OptionManager(const std::string& command)
-    : command_(command), desc_("Options of 'hddnet_colmap " + command + "'") {
+OptionManager::OptionManager(const std::string& command, const std::string& program)
+    : command_(command), program_(program), desc_("Options of '" + program + " " + command + "'") {
   desc_.add_options()("help,h", "print the options with their defaults");
 }
 
@@ -69,7 +69,7 @@ bool OptionManager::Parse(int argc, char** argv, int* exit_code) {
     po::notify(vm);
   } catch (const std::exception& e) {
     std::cerr << "ERROR: " << command_ << ": " << e.what() << "\n"
-              << "(run 'hddnet_colmap " << command_ << " -h' for the options)\n";
+              << "(run '" << program_ << " " << command_ << " -h' for the options)\n";
     *exit_code = 2;
     return false;
   }

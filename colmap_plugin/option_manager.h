@@ -22,7 +22,9 @@ void SplitPassThroughOptions(int argc, char** argv, const std::string& prefix,
 
 class OptionManager {
  public:
-  explicit OptionManager(const std::string& command);
+  // `program` names the executable in the help and in errors (hddnet_eval registers the
+  // same extraction options through this class).
+  explicit OptionManager(const std::string& command, const std::string& program = "hddnet_colmap");
 
   template <typename T>
   void Add(const std::string& name, T* value, const std::string& help) {
@@ -53,7 +55,7 @@ class OptionManager {
   void PrintHelp() const;
 
  private:
-  std::string command_;
+  std::string command_, program_;
   boost::program_options::options_description desc_;
   std::string extraction_preset_;
 };

@@ -312,10 +312,6 @@ std::unique_ptr<LocalFeatureMethod> CreateHDDNetMethod(const HDDNetMethodOptions
       "method 'hddnet' is not available: hddnet_evaluation was built without the HDD-Net "
       "extractor (target hddnet_features)");
 }
-void ApplyHDDNetPreset(const std::string& name, HDDNetMethodOptions*) {
-  HDDNET_CHECK(name == "default", "--preset ", name,
-               ": hddnet_evaluation was built without the HDD-Net extractor");
-}
 #endif
 
 }  // namespace hddnet

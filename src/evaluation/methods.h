@@ -65,9 +65,6 @@ struct HDDNetMethodOptions {
   // (FeatureExtractor::ExtractBudgets) instead of once per budget.
   std::vector<int> budgets;
 };
-// options->extraction.ApplyPreset(name); throws Error without the HDD-Net extractor
-// when name is not "default".
-void ApplyHDDNetPreset(const std::string& name, HDDNetMethodOptions* options);
 // Throws Error when the library was built without the HDD-Net extractor.
 std::unique_ptr<LocalFeatureMethod> CreateHDDNetMethod(const HDDNetMethodOptions& options);
 bool HaveHDDNetMethod();

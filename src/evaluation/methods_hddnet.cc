@@ -22,7 +22,7 @@ class HDDNetMethod : public LocalFeatureMethod {
       extractor_ = FeatureExtractor::Create(options_.extraction);
     } catch (const Error& e) {
       throw Error(Msg("method hddnet: ", e.what(),
-                      " (hddnet_eval options: --model_path, --allow_untrained_model)"));
+                      " (hddnet_eval options: --HDDNetExtraction.model_path, --HDDNetExtraction.allow_untrained_model)"));
     }
   }
 
@@ -76,10 +76,6 @@ class HDDNetMethod : public LocalFeatureMethod {
 }  // namespace
 
 bool HaveHDDNetMethod() { return true; }
-
-void ApplyHDDNetPreset(const std::string& name, HDDNetMethodOptions* options) {
-  options->extraction.ApplyPreset(name);
-}
 
 std::unique_ptr<LocalFeatureMethod> CreateHDDNetMethod(const HDDNetMethodOptions& options) {
   return std::make_unique<HDDNetMethod>(options);

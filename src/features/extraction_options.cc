@@ -104,7 +104,7 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
     // One keypoint per place across the pyramid: more distinct places for the same
     // budget, so on ETH more SfM points than SIFT cut to the same count (the default has
     // fewer), at a reprojection error above the default's and below SIFT's; Oxford's MMA
-    // is lower (copies are easy correct matches there). models/README.md, "Keypoints
+    // is lower (copies are easy correct matches there). models/experiments.md, "Keypoints
     // across levels".
     cross_level_radius = 2;
   } else {

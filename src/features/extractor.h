@@ -77,13 +77,13 @@ struct HDDNetExtractionOptions {
   // Level l's share of the budget is proportional to area_l^level_quota_exponent: 1 is
   // the release (half of the points on the finest level), 0 an equal share per level,
   // in between favours coarser (larger-scale) keypoints less strongly. Measured on
-  // Oxford-affine and ETH (models/README.md, "Keypoints per level").
+  // Oxford-affine and ETH (models/experiments.md, "Keypoints per level").
   double level_quota_exponent = 1.0;
   // A peak within this many pixels of the network input (the possibly downscaled image)
   // of a keypoint kept on another level is skipped and the level's next taken, copies
   // only where distinct peaks run out (SelectPerLevel): the pyramid finds one corner on
   // several levels. 0 keeps every level's peaks (the release). Measured on Oxford-affine
-  // and ETH (models/README.md, "Keypoints across levels").
+  // and ETH (models/experiments.md, "Keypoints across levels").
   double cross_level_radius = 0.0;
   int border_size = 15;  // pixels of each level's border without keypoints
   // Keypoints only where there is signal (keypoint_selection.h, PeakFilterOptions), so
