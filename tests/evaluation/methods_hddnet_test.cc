@@ -58,7 +58,7 @@ TEST(HDDNetMethod, RefusesAnUntrainedModelUnlessAllowed) {
     CreateHDDNetMethod(options);
     FAIL() << "expected an Error";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("--allow_untrained_model"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--HDDNetExtraction.allow_untrained_model"), std::string::npos) << e.what();
   }
 }
 
