@@ -79,6 +79,8 @@ done
 for scene in $SCENES; do
   [[ -d "$scene" ]] || { echo "ERROR: scene folder '$scene' not found" >&2; exit 2; }
 done
+# The scenes' folder names (the report's rows and the output folders), once.
+SNAMES=""; for scene in $SCENES; do SNAMES+="${SNAMES:+ }$(basename "$(cd "$scene" && pwd)")"; done
 # With known intrinsics the mapper must not refine them (COLMAP refines focal length and
 # distortion by default). On Strecha's scenes the protocol's camera (SIMPLE_RADIAL, the
 # principal point at the image centre) cannot take the true one (fx != fy, the principal
@@ -157,7 +159,7 @@ known_intrinsics() {
 # The report, from the methods' folders (row.md, seed_row.md, pictures.md, entry.json,
 # failure.md): written after every method and on every exit.
 write_report() {
-  local scene sname method w any=0 first=1 seeds=0
+  local sname method w any=0 seeds=0
   {
   echo "# ETH SfM benchmark protocol: results"
   echo
@@ -167,8 +169,7 @@ write_report() {
   echo
   echo "| scene | method | images | registered | sparse points | observations | track length | obs/image | reproj. error (px) | inlier pairs | inlier matches | median position error (% of scene) | median rotation error (deg) | extraction (s) | matching (s) | verification (s) | mapper (s) | status | models (images/points each) | images outside the largest model |"
   echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
-  for scene in $SCENES; do
-    sname="$(basename "$(cd "$scene" && pwd)")"
+  for sname in $SNAMES; do
     for method in $METHODS; do
       w="$OUT/$sname/$method"
       if [[ -s "$w/row.md" ]]; then cat "$w/row.md"
@@ -196,13 +197,13 @@ write_report() {
     echo
     echo "| scene | method | registered | sparse points | reproj. error (px) | median position error (% of scene) | median rotation error (deg) |"
     echo "|---|---|---|---|---|---|---|"
-    for scene in $SCENES; do sname="$(basename "$(cd "$scene" && pwd)")"
+    for sname in $SNAMES; do
       for method in $METHODS; do if [[ -s "$OUT/$sname/$method/seed_row.md" ]]; then cat "$OUT/$sname/$method/seed_row.md"; fi; done; done
   fi
   if [[ $any == 1 ]]; then
     echo
     echo "## Failures"
-    for scene in $SCENES; do sname="$(basename "$(cd "$scene" && pwd)")"
+    for sname in $SNAMES; do
       for method in $METHODS; do if [[ -s "$OUT/$sname/$method/failure.md" ]]; then echo; cat "$OUT/$sname/$method/failure.md"; fi; done; done
   fi
   if ls "$OUT"/*/*/pictures.md > /dev/null 2>&1; then
@@ -212,35 +213,21 @@ write_report() {
     echo 'Verified inlier matches in one colour, the raw matches that failed verification in another'
     echo '(`hddnet_colmap draw_matches`); keypoints scaled by scale, coloured by score (`draw_keypoints`).'
     echo
-    for scene in $SCENES; do sname="$(basename "$(cd "$scene" && pwd)")"
+    for sname in $SNAMES; do
       for method in $METHODS; do if [[ -s "$OUT/$sname/$method/pictures.md" ]]; then cat "$OUT/$sname/$method/pictures.md"; fi; done; done
   fi
   } > "$OUT/results.md.tmp"
   mv -f "$OUT/results.md.tmp" "$OUT/results.md"
-  {
-    printf '[\n'
-    for scene in $SCENES; do sname="$(basename "$(cd "$scene" && pwd)")"
-      for method in $METHODS; do
-        [[ -s "$OUT/$sname/$method/entry.json" ]] || continue
-        [[ $first == 1 ]] || printf ',\n'
-        cat "$OUT/$sname/$method/entry.json"; first=0
-      done
-    done
-    printf '\n]\n'
-  } > "$OUT/results.json.tmp"
-  mv -f "$OUT/results.json.tmp" "$OUT/results.json"
+  local entries=()
+  for sname in $SNAMES; do
+    for method in $METHODS; do entries+=("$OUT/$sname/$method/entry.json"); done
+  done
+  json_array "$OUT/results.json" "${entries[@]}"
 }
-trap 'write_report' EXIT
-trap 'exit 130' INT
-trap 'exit 143' TERM
+report_on_exit
 
 # What the results depend on: a rerun with the same options keeps the finished methods.
-SIGNATURE="scenes=$SCENES maxf=$MAXF maxsize=$MAXSIZE model=$MODEL $(stat -c '%s %Y' "$MODEL" 2>/dev/null || true) untrained=$UNTRAINED preset=$PRESET matching=$MATCHOPTS extraction=$EXTOPTS seeds=$SEEDS intrinsics=$INTRINSICS mapper=$MAPPEROPTS colmap=$COLMAP"
-if [[ "$RESUME" == 1 && -f "$OUT/run_options.txt" && "$(cat "$OUT/run_options.txt")" != "$SIGNATURE" ]]; then
-  echo "   the options differ from the earlier run in $OUT: every method is redone"
-  RESUME=0
-fi
-echo "$SIGNATURE" > "$OUT/run_options.txt"
+check_resume "$OUT" "scenes=$SCENES maxf=$MAXF maxsize=$MAXSIZE model=$MODEL $(model_stamp "$MODEL") untrained=$UNTRAINED preset=$PRESET matching=$MATCHOPTS extraction=$EXTOPTS seeds=$SEEDS intrinsics=$INTRINSICS mapper=$MAPPEROPTS colmap=$COLMAP"
 
 for scene in $SCENES; do
   scene="$(cd "$scene" && pwd)"; sname="$(basename "$scene")"
@@ -415,8 +402,7 @@ for scene in $SCENES; do
     printf "%s" "$ROWS" > "$w/row.md"; printf "%s" "$SEED_ROWS" > "$w/seed_row.md"
     printf "%s" "$PICS" > "$w/pictures.md"; printf "%s" "$JSON_ENTRIES" > "$w/entry.json"
     if [[ "$status" != ok && "$status" != skipped* ]]; then
-      { echo "### $sname / $label: $status"; echo; echo "The end of \`$sname/$method/pipeline.log\`:"; echo
-        echo '```'; echo "$fail_tail"; echo '```'; } > "$w/failure.md"
+      failure_section "$sname / $label: $status" "$sname/$method/pipeline.log" "$fail_tail" > "$w/failure.md"
     fi
     touch "$w/finished"
     write_report
@@ -428,7 +414,7 @@ write_report
 cat "$OUT/results.md"
 # Exit status: 0 when any method completed; otherwise 1 and each method's status.
 completed=0; reasons=""
-for scene in $SCENES; do sname="$(basename "$(cd "$scene" && pwd)")"
+for sname in $SNAMES; do
   for method in $METHODS; do
     if grep -q '| ok |' "$OUT/$sname/$method/row.md" 2>/dev/null; then completed=1
     else reasons+="${reasons:+; }$sname / $method: $(awk -F'|' '{ gsub(/^ +| +$/, "", $19); print $19; exit }' "$OUT/$sname/$method/row.md" 2>/dev/null)"; fi

@@ -177,25 +177,30 @@ EOF
 partial_data() {  # method_dir label database pairs reference_model
   local md="$1" label="$2" db="$3" pairs="$4" model="$5" nokp="" npairs=0 nver="" noref="" f
   local c_nokp c_noref c_nover=""
-  if [[ -f "$db" ]]; then
-    nokp=$(sqlite3 "$db" "SELECT i.name FROM images i LEFT JOIN keypoints k ON k.image_id = i.image_id WHERE k.rows IS NULL OR k.rows = 0 ORDER BY i.name;" 2>/dev/null || true)
-    nver=$(sqlite3 "$db" "SELECT count(*) FROM two_view_geometries WHERE rows > 0;" 2>/dev/null || true)
-  fi
-  [[ -f "$pairs" ]] && npairs=$(awk 'NF >= 2 && $1 !~ /^#/ { k = ($1 < $2) ? $1 " " $2 : $2 " " $1; if (!(k in s)) { s[k] = 1; n++ } } END { print n + 0 }' "$pairs")
-  if [[ -f "$model/images.bin" || -f "$model/images.txt" ]]; then
-    mkdir -p "$md/reference_model_txt"
-    if "$COLMAP" model_converter --input_path "$model" --output_path "$md/reference_model_txt" \
-         --output_type TXT >> "$md/pipeline.log" 2>&1; then
-      # images.txt: two lines per image, the second its 2D points (empty: none).
-      noref=$(awk '!/^#/ { n++; if (n % 2 == 1) name = $10; else if (NF == 0) print name }' \
-        "$md/reference_model_txt/images.txt" | sort)
+  # The counts from the database, pairs and model, once per method (run_sift calls this
+  # again after its native localiser: only the report lines below change).
+  if [[ ! -f "$md/partial.head" ]]; then
+    if [[ -f "$db" ]]; then
+      nokp=$(sqlite3 "$db" "SELECT i.name FROM images i LEFT JOIN keypoints k ON k.image_id = i.image_id WHERE k.rows IS NULL OR k.rows = 0 ORDER BY i.name;" 2>/dev/null || true)
+      nver=$(sqlite3 "$db" "SELECT count(*) FROM two_view_geometries WHERE rows > 0;" 2>/dev/null || true)
     fi
+    [[ -f "$pairs" ]] && npairs=$(awk 'NF >= 2 && $1 !~ /^#/ { k = ($1 < $2) ? $1 " " $2 : $2 " " $1; if (!(k in s)) { s[k] = 1; n++ } } END { print n + 0 }' "$pairs")
+    if [[ -f "$model/images.bin" || -f "$model/images.txt" ]]; then
+      mkdir -p "$md/reference_model_txt"
+      if "$COLMAP" model_converter --input_path "$model" --output_path "$md/reference_model_txt" \
+           --output_type TXT >> "$md/pipeline.log" 2>&1; then
+        # images.txt: two lines per image, the second its 2D points (empty: none).
+        noref=$(awk '!/^#/ { n++; if (n % 2 == 1) name = $10; else if (NF == 0) print name }' \
+          "$md/reference_model_txt/images.txt" | sort)
+      fi
+    fi
+    c_nokp=$(printf '%s' "$nokp" | grep -c . || true); c_noref=$(printf '%s' "$noref" | grep -c . || true)
+    [[ -n "$nver" && "$npairs" -gt 0 ]] && c_nover=$((npairs - nver))
+    echo "nokp=$c_nokp noref=$c_noref npairs=$npairs nover=${c_nover:-null}" > "$md/partial.env"
+    names() { printf '%s\n' "$1" | head -20 | paste -sd ',' | sed 's/,/, /g'; }
+    echo "- $label: images without keypoints: $c_nokp${nokp:+ ($(names "$nokp"))}; reference images without 2D points: $c_noref${noref:+ ($(names "$noref"))}; pairs without verified matches: ${c_nover:--} of $npairs" > "$md/partial.head"
   fi
-  c_nokp=$(printf '%s' "$nokp" | grep -c . || true); c_noref=$(printf '%s' "$noref" | grep -c . || true)
-  [[ -n "$nver" && "$npairs" -gt 0 ]] && c_nover=$((npairs - nver))
-  echo "nokp=$c_nokp noref=$c_noref npairs=$npairs nover=${c_nover:-null}" > "$md/partial.env"
-  names() { printf '%s\n' "$1" | head -20 | paste -sd ',' | sed 's/,/, /g'; }
-  echo "- $label: images without keypoints: $c_nokp${nokp:+ ($(names "$nokp"))}; reference images without 2D points: $c_noref${noref:+ ($(names "$noref"))}; pairs without verified matches: ${c_nover:--} of $npairs" > "$md/partial.md"
+  cp "$md/partial.head" "$md/partial.md"
   # image_registrator drops the queries it cannot register: those missing from its poses.
   if [[ -f "$md/poses.txt" && ! -f "$md/poses.txt.report.tsv" ]]; then
     awk 'NR == FNR { p[$1] = 1; next } !($1 in p) { q = q (q ? ", " : "") $1; n++ }
@@ -353,7 +358,7 @@ run_sift() {  # method_dir label
 
 # The report, from the methods' folders: written after each method and on every exit.
 write_report() {
-  local method m loc any=0 first=1
+  local method m loc any=0
   {
     echo "# Visual localisation: results"
     echo
@@ -402,28 +407,14 @@ write_report() {
     fi
   } > "$W/results.md.tmp"
   mv -f "$W/results.md.tmp" "$W/results.md"
-  {
-    printf '[\n'
-    for method in $METHODS; do
-      [[ -s "$W/$method/rows.json" ]] || continue
-      [[ $first == 1 ]] || printf ',\n'
-      cat "$W/$method/rows.json"; first=0
-    done
-    printf '\n]\n'
-  } > "$W/results.json.tmp"
-  mv -f "$W/results.json.tmp" "$W/results.json"
+  local rows=()
+  for method in $METHODS; do rows+=("$W/$method/rows.json"); done
+  json_array "$W/results.json" "${rows[@]}"
 }
-trap 'write_report' EXIT
-trap 'exit 130' INT
-trap 'exit 143' TERM
+report_on_exit
 
 # What the results depend on: a rerun with the same options keeps the finished methods.
-SIGNATURE="images=$IMAGES ref=$REF intr=$INTR queries=$QUERIES pairs=$PAIRS template=$TEMPLATE gt=$GT gtcams=$GTCAMS query_every=$QEVERY maxf=$MAXF nn=$NN model=$MODEL $(stat -c '%s %Y' "$MODEL" 2>/dev/null || true) preset=$PRESET max_error=$MAXERR untrained=$UNTRAINED extraction=$EXTOPTS colmap=$COLMAP"
-if [[ "$RESUME" == 1 && -f "$W/run_options.txt" && "$(cat "$W/run_options.txt")" != "$SIGNATURE" ]]; then
-  echo "   the options differ from the earlier run in $W: every method is redone"
-  RESUME=0
-fi
-echo "$SIGNATURE" > "$W/run_options.txt"
+check_resume "$W" "images=$IMAGES ref=$REF intr=$INTR queries=$QUERIES pairs=$PAIRS template=$TEMPLATE gt=$GT gtcams=$GTCAMS query_every=$QEVERY maxf=$MAXF nn=$NN model=$MODEL $(model_stamp "$MODEL") preset=$PRESET max_error=$MAXERR untrained=$UNTRAINED extraction=$EXTOPTS colmap=$COLMAP"
 
 for method in $METHODS; do
   m="$W/$method"
@@ -446,8 +437,7 @@ for method in $METHODS; do
       grep -q "^| [^|]* | [^|]* | $loc |" "$m/rows.md" 2>/dev/null ||
         add_row "$m" "$label" "$loc" "$TEXT" "$TMATCH" "$TTRI" "" "" "" "" "failed: $FAILED"
     done
-    { echo "### $label: failed: $FAILED"; echo; echo "The end of \`$method/pipeline.log\`:"; echo
-      echo '```'; tail -n 15 "$m/pipeline.log"; echo '```'; } > "$m/failure.md"
+    failure_section "$label: failed: $FAILED" "$method/pipeline.log" "$(tail -n 15 "$m/pipeline.log")" > "$m/failure.md"
   fi
   touch "$m/finished"
   write_report
