@@ -19,6 +19,19 @@ namespace fs = std::filesystem;
 
 using testing::RunHddnetColmap;
 
+// A fresh root/images with two textured images (seeds seed, seed + 1) and the blob
+// detector model beside it; returns the model's path.
+std::string MakeImagesAndModel(const fs::path& root, int width, int height, int seed) {
+  fs::remove_all(root);
+  fs::create_directories(root / "images");
+  for (int i = 0; i < 2; ++i)
+    cv::imwrite((root / "images" / ("i" + std::to_string(i) + ".png")).string(),
+                synth::MakeTexture(width, height, seed + i));
+  const std::string model = (root / "blob.hddnet").string();
+  testing::WriteBlobDetectorModel(model);
+  return model;
+}
+
 TEST(HddnetColmapCommand, HelpListsCommandsAndOptionsWithDefaults) {
   const auto help = RunHddnetColmap("help");
   EXPECT_EQ(help.code, 0);
@@ -101,13 +114,7 @@ TEST(HddnetColmapCommand, PresetSetsDefaultsAndExplicitOptionsWin) {
 
 TEST(HddnetColmapCommand, ExitStatusReflectsTheRun) {
   const fs::path root = fs::path(HDDNET_TEST_TMP_DIR) / "colmap_plugin";
-  fs::remove_all(root);
-  fs::create_directories(root / "images");
-  for (int i = 0; i < 2; ++i)
-    cv::imwrite((root / "images" / ("i" + std::to_string(i) + ".png")).string(),
-                synth::MakeTexture(96, 80, 50 + i));
-  const std::string model = (root / "blob.hddnet").string();
-  testing::WriteBlobDetectorModel(model);
+  const std::string model = MakeImagesAndModel(root, 96, 80, 50);
   const std::string common = " --database_path " + (root / "db.db").string() +
                              " --HDDNetExtraction.model_path " + model +
                              " --HDDNetExtraction.allow_untrained_model 1"
@@ -155,13 +162,7 @@ TEST(HddnetColmapCommand, VersionNamesTheVersionAndTheDefaultModelsHash) {
 // failed every image (issue 31). A bad cap is refused before anything runs.
 TEST(HddnetColmapCommand, IsaCapRunsTheCappedPathWithTheSameKeypoints) {
   const fs::path root = fs::path(HDDNET_TEST_TMP_DIR) / "colmap_plugin_isa";
-  fs::remove_all(root);
-  fs::create_directories(root / "images");
-  for (int i = 0; i < 2; ++i)
-    cv::imwrite((root / "images" / ("i" + std::to_string(i) + ".png")).string(),
-                synth::MakeTexture(160, 120, 70 + i));
-  const std::string model = (root / "blob.hddnet").string();
-  testing::WriteBlobDetectorModel(model);
+  const std::string model = MakeImagesAndModel(root, 160, 120, 70);
   const auto run = [&](const std::string& env, const std::string& db, const std::string& extra) {
     return testing::RunCommand(env + " " + HDDNET_COLMAP_EXE + " feature_extractor --image_path " +
                                (root / "images").string() + " --database_path " +
