@@ -5,6 +5,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "util/cpu_isa.h"
 #include "util/error.h"
 #include "util/misc.h"
 
@@ -64,7 +65,7 @@ PeakFilterOptions HDDNetExtractionOptions::PeakFilter() const {
 std::string HDDNetExtractionOptions::ResolvedPrecision() const {
   if (precision != "auto") return precision;
   if (use_gpu) return "fp32";
-  return CpuHasNativeBf16() ? "bf16" : "fp32";
+  return NativeBf16Allowed() ? "bf16" : "fp32";
 }
 
 std::vector<std::string> HDDNetExtractionOptions::PresetNames() {

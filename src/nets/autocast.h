@@ -1,8 +1,8 @@
 #pragma once
 // bfloat16 autocast on the CPU while it lives (a no-op when off): convolutions and matrix
 // products run in bf16, everything else stays float. Shared by the trainer
-// (train.precision) and the extractor (HDDNetExtraction.precision); CpuHasNativeBf16()
-// (util/misc.h) says whether bf16 is fast here.
+// (train.precision) and the extractor (HDDNetExtraction.precision); NativeBf16Allowed()
+// (util/cpu_isa.h) says whether bf16 is fast here.
 #include <ATen/autocast_mode.h>
 
 namespace hddnet::nets {

@@ -23,6 +23,7 @@
 #include "nets/model_file.h"
 #include "training/losses.h"
 #include "training/op_profile.h"
+#include "util/cpu_isa.h"
 #include "util/error.h"
 #include "util/hash.h"
 #include "util/misc.h"
@@ -212,7 +213,7 @@ void TrainerOptions::Check() const {
 
 std::string TrainerOptions::ResolvedPrecision() const {
   if (precision != "auto") return precision;
-  return device == "cpu" && CpuHasNativeBf16() ? "bf16" : "fp32";
+  return device == "cpu" && NativeBf16Allowed() ? "bf16" : "fp32";
 }
 
 namespace {
@@ -987,7 +988,7 @@ struct Trainer::Impl {
               << o.schedule << ") on " << data.train.size() << " pairs, batch " << o.batch_size
               << ", " << o.num_threads << " thread(s), " << o.device << ", "
               << o.ResolvedPrecision() << ", steps " << step << " -> " << o.max_steps << std::endl;
-    if (bf16_ && !CpuHasNativeBf16())
+    if (bf16_ && !NativeBf16Allowed())
       std::cout << "Warning: train.precision = \"bf16\" on a CPU without AVX512-BF16 or AMX: "
                    "LibTorch emulates it, far slower than fp32 (use \"auto\" or \"fp32\")"
                 << std::endl;

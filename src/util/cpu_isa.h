@@ -35,8 +35,10 @@ inline bool CpuIsaAllowed(CpuIsa isa) { return static_cast<int>(MaxCpuIsa()) >= 
 std::string OneDnnIsaCap();
 
 // Native bf16 convolutions for this process: the level allows them and oneDNN's own cap
-// ($ONEDNN_MAX_CPU_ISA, else $DNNL_MAX_CPU_ISA) does too. "precision auto" follows this,
-// so a capped oneDNN never gets a bf16 convolution it cannot create.
+// ($ONEDNN_MAX_CPU_ISA, else $DNNL_MAX_CPU_ISA) does too. Without, LibTorch 1.13 emulates
+// them, far slower than float (a training step: 258-335 s against 11 s in float on an
+// AVX2-only AMD EPYC), or a capped oneDNN cannot create them at all. The "auto" precisions
+// of the trainer and the extractor resolve with it.
 bool NativeBf16Allowed();
 
 // Call first in main(), before LibTorch runs: with HDDNET_MAX_ISA set, exports

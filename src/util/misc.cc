@@ -13,7 +13,6 @@
 #include <thread>
 #include <unistd.h>
 
-#include "util/cpu_isa.h"
 #include "util/error.h"
 
 namespace hddnet {
@@ -30,8 +29,6 @@ int ResolveNumThreads(int requested, int max_useful) {
   if (n <= 0) n = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   return std::max(1, std::min(n, max_useful));
 }
-
-bool CpuHasNativeBf16() { return NativeBf16Allowed(); }
 
 std::string FormatDouble(double v) {
   char buf[64];  // std::to_chars' shortest form: fixed or scientific, whichever is shorter

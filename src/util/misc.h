@@ -18,13 +18,6 @@ std::vector<int> ParseIntList(const std::string& s, const std::string& what);
 // Worker threads for `requested` (-1 or 0 = all cores), at most max_useful (>= 1).
 int ResolveNumThreads(int requested, int max_useful = std::numeric_limits<int>::max());
 
-// Whether this process runs bf16 convolutions natively (AVX512-BF16 or AMX-BF16, not capped
-// by HDDNET_MAX_ISA or oneDNN's ONEDNN_MAX_CPU_ISA: util/cpu_isa.h). Without, LibTorch 1.13
-// emulates them, far slower than float (a training step: 258-335 s against 11 s in float
-// on an AVX2-only AMD EPYC), or a capped oneDNN cannot create them at all. The "auto"
-// precisions resolve with it.
-bool CpuHasNativeBf16();
-
 // The shortest decimal text that reads back as exactly `v` (at most 17 significant digits):
 // files we write round-trip without "1520.4000000000001".
 std::string FormatDouble(double v);

@@ -18,6 +18,7 @@
 
 #include "nets/hddnet.h"
 #include "nets/model_file.h"
+#include "util/cpu_isa.h"
 #include "util/error.h"
 #include "util/hash.h"
 #include "util/misc.h"
@@ -453,7 +454,7 @@ TEST(Trainer, Bf16StepsStayCloseToFloatAndLearn) {
   TrainerOptions a = f;
   a.precision = "auto";
   EXPECT_NO_THROW(a.Check());
-  EXPECT_EQ(a.ResolvedPrecision(), CpuHasNativeBf16() ? "bf16" : "fp32");
+  EXPECT_EQ(a.ResolvedPrecision(), NativeBf16Allowed() ? "bf16" : "fp32");
   a.device = "cuda";
   EXPECT_EQ(a.ResolvedPrecision(), "fp32");
   EXPECT_EQ(b.ResolvedPrecision(), "bf16");
