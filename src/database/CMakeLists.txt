@@ -1,5 +1,9 @@
 add_library(hddnet_database STATIC
-  database.cc
+  database_schema.cc
+  database_images.cc
+  database_features.cc
+  database_matches.cc
+  statement.cc
   write_lock.cc
   merge.cc)
 target_compile_options(hddnet_database PRIVATE ${HDDNET_WARNINGS})
