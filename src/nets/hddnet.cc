@@ -11,8 +11,8 @@ HDDNetImpl::HDDNetImpl(const ModelConfig& config) : config_(config) {
 }
 
 int FoldBatchNorm(HDDNet& model) {
-  int n = 0;
-  for (const auto& m : model->modules(/*include_self=*/false)) {
+  int n = model->detector->Fold();  // also packs its blocks for the fused kernel
+  for (const auto& m : model->descriptor->modules(/*include_self=*/false)) {
     if (auto* block = m->as<ConvBlockImpl>()) n += block->Fold() ? 1 : 0;
   }
   return n;

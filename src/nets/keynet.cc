@@ -101,20 +101,28 @@ KeyNetImpl::KeyNetImpl(const DetectorConfig& config) : config_(config) {
                                          .bias(true)));
 }
 
+int KeyNetImpl::Fold() {
+  torch::NoGradGuard no_grad;  // the packed weights are inference's
+  int folded = 0;
+  std::vector<SmallConvLayer> chain;
+  for (const auto& block : *blocks_) {
+    auto* b = block->as<ConvBlockImpl>();
+    folded += b->Fold() ? 1 : 0;
+    if (b->options().stride == 1) chain.push_back({b->weight(), b->bias(), b->options().relu});
+  }
+  // Shapes only: an empty input with the first block's channels.
+  if (chain.size() == blocks_->size() &&
+      SmallConvChainSupported(torch::empty({0, chain[0].weight.size(1), 0, 0}), chain))
+    folded_blocks_ = std::make_shared<const SmallConvChain>(chain);
+  return folded;
+}
+
 torch::Tensor KeyNetImpl::Blocks(const torch::Tensor& f) {
   // Folded blocks at inference: one fused chain (small_conv_cpu.h), the intermediate maps
   // kept in cache.
-  std::vector<SmallConvLayer> chain;
-  for (const auto& block : *blocks_) {
-    const auto* b = block->as<ConvBlockImpl>();
-    if (!b->IsPlainConv() || b->options().stride != 1) break;
-    chain.push_back({b->weight(), b->bias(), b->options().relu});
-  }
-  if (chain.size() == blocks_->size() && SmallConvChainSupported(f, chain)) {
-    auto y = SmallConvChainCpu(f, chain);
-    for (const auto& l : chain)
-      RecordFlops(2 * f.size(0) * f.size(2) * f.size(3) * l.weight.numel());
-    return y;
+  if (folded_blocks_ && folded_blocks_->Supports(f)) {
+    RecordFlops(2 * f.size(0) * f.size(2) * f.size(3) * folded_blocks_->MacsPerPixel());
+    return folded_blocks_->Run(f);
   }
   auto y = f;
   for (const auto& block : *blocks_) y = block->as<ConvBlockImpl>()->forward(y);

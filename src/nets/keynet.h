@@ -2,9 +2,11 @@
 // Key.Net detector: the one definition used by inference and by training.
 #include <torch/torch.h>
 
+#include <memory>
 #include <utility>
 
 #include "nets/model_config.h"
+#include "nets/small_conv_cpu.h"
 
 namespace hddnet::nets {
 
@@ -17,6 +19,11 @@ class KeyNetImpl : public torch::nn::Module {
 
   const DetectorConfig& config() const { return config_; }
 
+  // Inference only: folds the blocks' batch-norms into their convolutions and packs the
+  // folded blocks for the fused chain once. Returns the number of batch-norms folded (0
+  // when already folded).
+  int Fold();
+
  private:
   torch::Tensor Blocks(const torch::Tensor& f);  // the conv blocks on one level's features
 
@@ -25,6 +32,7 @@ class KeyNetImpl : public torch::nn::Module {
   torch::nn::ModuleList blocks_{nullptr};  // conv -> BN -> ReLU, shared over levels
   torch::nn::BatchNorm2d final_bn_{nullptr};
   torch::nn::Conv2d last_conv_{nullptr};
+  std::shared_ptr<const SmallConvChain> folded_blocks_;  // set by Fold where it can run
 };
 TORCH_MODULE(KeyNet);
 

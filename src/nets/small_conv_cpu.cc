@@ -186,15 +186,9 @@ static_assert(kSmallConvMaxKernel == 7, "RowsOfKernel instantiates the odd sizes
 template <int kO>
 constexpr int kRowsPerPass = kO == 1 ? 6 : 1;
 
-// A layer's weights as [group][c][ky][kx][kO] (one contiguous run of broadcasts per
-// tap) and its biases (zero when it has none).
-struct Packed {
-  std::vector<float> weights, biases;
-  int64_t outs, c, k, taps;
-};
-
-Packed Pack(const torch::Tensor& weight, const torch::Tensor& bias, int ko) {
-  Packed p;
+SmallConvPacked Pack(const torch::Tensor& weight, const torch::Tensor& bias, bool relu, int ko) {
+  SmallConvPacked p;
+  p.relu = relu;
   p.outs = weight.size(0);
   p.c = weight.size(1);
   p.k = weight.size(2);
@@ -213,28 +207,6 @@ Packed Pack(const torch::Tensor& weight, const torch::Tensor& bias, int ko) {
   return p;
 }
 
-template <int kO>
-torch::Tensor Run(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
-                  bool relu) {
-  const int64_t b = x.size(0), c = x.size(1), h = x.size(2), w = x.size(3);
-  const Packed p = Pack(weight, bias, kO);
-  const int64_t groups = p.outs / kO;
-  constexpr int kR = kRowsPerPass<kO>;
-  auto out = torch::empty({b, p.outs, h, w}, x.options());
-  const int64_t blocks = (h + kR - 1) / kR;
-  // Row blocks of every image and output-channel group, a few blocks per task.
-  at::parallel_for(0, b * groups * blocks, std::max<int64_t>(1, 4 / kR), [&](int64_t begin, int64_t end) {
-    for (int64_t i = begin; i < end; ++i) {
-      const int64_t yb = i % blocks, g = (i / blocks) % groups, bi = i / (blocks * groups);
-      const Layer l{{x.data_ptr<float>() + bi * c * h * w, h * w, 0}, c, h, w,
-                    p.weights.data() + g * p.taps * kO, p.biases.data() + g * kO,
-                    {out.data_ptr<float>() + (bi * p.outs + g * kO) * h * w, h * w, 0}, relu};
-      RowsOfKernel<kO, kR>(l, static_cast<int>(p.k), yb * kR);
-    }
-  });
-  return out;
-}
-
 }  // namespace
 
 bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight) {
@@ -248,12 +220,14 @@ bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight) {
          weight.size(2) <= kSmallConvMaxKernel;
 }
 
-torch::Tensor SmallConvCpu(const torch::Tensor& x_in, const torch::Tensor& weight,
+torch::Tensor SmallConvCpu(const torch::Tensor& x, const torch::Tensor& weight,
                            const torch::Tensor& bias, bool relu) {
-  HDDNET_CHECK(SmallConvSupported(x_in, weight), "SmallConvCpu: unsupported layer");
-  const auto x = x_in.contiguous();
-  if (weight.size(0) == 1) return Run<1>(x, weight, bias, relu);
-  return Run<kSmallConvOutBlock>(x, weight, bias, relu);
+  HDDNET_CHECK(SmallConvSupported(x, weight), "SmallConvCpu: unsupported layer");
+  if (weight.size(0) == 1) {
+    const auto ones = torch::ones({x.size(1)}), zeros = torch::zeros({x.size(1)});
+    return SmallConvHeadCpu({x}, x.size(2), x.size(3), ones, zeros, weight, bias, relu);
+  }
+  return SmallConvChain({{weight, bias, relu}}).Run(x);
 }
 
 bool SmallConvChainSupported(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers) {
@@ -268,14 +242,43 @@ bool SmallConvChainSupported(const torch::Tensor& x, const std::vector<SmallConv
   return true;
 }
 
-torch::Tensor SmallConvChainCpu(const torch::Tensor& x_in, const std::vector<SmallConvLayer>& layers) {
-  HDDNET_CHECK(SmallConvChainSupported(x_in, layers), "SmallConvChainCpu: unsupported layers");
+SmallConvChain::SmallConvChain(const std::vector<SmallConvLayer>& layers) {
+  HDDNET_CHECK(!layers.empty(), "SmallConvChain: no layers");
+  for (size_t i = 0; i < layers.size(); ++i) {
+    const auto& wt = layers[i].weight;
+    HDDNET_CHECK(wt.dim() == 4 && wt.scalar_type() == torch::kFloat32 &&
+                     wt.size(0) % kSmallConvOutBlock == 0 && wt.size(2) == wt.size(3) &&
+                     wt.size(2) % 2 == 1 && wt.size(2) <= kSmallConvMaxKernel &&
+                     (i == 0 || wt.size(1) == layers[i - 1].weight.size(0)),
+                 "SmallConvChain: layer ", i, " is not a chain layer");
+    packed_.push_back(Pack(wt.detach(), layers[i].bias, layers[i].relu, kSmallConvOutBlock));
+  }
+}
+
+bool SmallConvChain::Supports(const torch::Tensor& x) const {
+  // The first layer's shape stands for them all (the constructor checked the rest).
+  return SmallConvSupported(x, torch::empty({packed_[0].outs, packed_[0].c, packed_[0].k,
+                                             packed_[0].k}));
+}
+
+int64_t SmallConvChain::MacsPerPixel() const {
+  int64_t macs = 0;
+  for (const auto& p : packed_) macs += p.outs * p.taps;
+  return macs;
+}
+
+torch::Tensor SmallConvChainCpu(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers) {
+  HDDNET_CHECK(SmallConvChainSupported(x, layers), "SmallConvChainCpu: unsupported layers");
+  return SmallConvChain(layers).Run(x);
+}
+
+torch::Tensor SmallConvChain::Run(const torch::Tensor& x_in) const {
+  HDDNET_CHECK(Supports(x_in), "SmallConvChain: unsupported input");
   constexpr int kO = kSmallConvOutBlock;
   const auto x = x_in.contiguous();
   const int64_t b = x.size(0), h = x.size(2), w = x.size(3);
-  const size_t n = layers.size();
-  std::vector<Packed> packed;
-  for (const auto& l : layers) packed.push_back(Pack(l.weight, l.bias, kO));
+  const size_t n = packed_.size();
+  const std::vector<SmallConvPacked>& packed = packed_;
   // Layer i's output feeds layer i + 1 through a ring of k(i + 1) rows; halo[i]: the rows
   // above and below a band that layer i must also compute for the layers after it.
   std::vector<int64_t> ring(n, 0), halo(n, 0);
@@ -309,7 +312,7 @@ torch::Tensor SmallConvChainCpu(const torch::Tensor& x_in, const std::vector<Sma
             Planes o = dst[i];
             o.data += g * kO * o.plane;
             const Layer l{src[i], packed[i].c, h, w, packed[i].weights.data() + g * packed[i].taps * kO,
-                          packed[i].biases.data() + g * kO, o, layers[i].relu};
+                          packed[i].biases.data() + g * kO, o, packed[i].relu};
             RowsOfKernel<kO, 1>(l, static_cast<int>(packed[i].k), next[i]);
           }
         }
@@ -355,7 +358,7 @@ torch::Tensor SmallConvHeadCpu(const std::vector<torch::Tensor>& maps_in, int64_
   std::vector<torch::Tensor> maps;
   for (const auto& m : maps_in) maps.push_back(m.contiguous());
   const int64_t b = maps[0].size(0);
-  const Packed p = Pack(weight, bias, 1);
+  const SmallConvPacked p = Pack(weight, bias, relu, 1);
   const int k = static_cast<int>(p.k), pad = k / 2;
   const auto scale = scale_in.to(torch::kFloat32).contiguous();
   const auto shift = shift_in.to(torch::kFloat32).contiguous();

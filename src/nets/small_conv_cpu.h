@@ -23,7 +23,8 @@ inline constexpr int kSmallConvMaxKernel = 7;
 bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight);
 
 // conv2d(x, weight, bias, stride 1, "same" zero padding k / 2), then ReLU when relu;
-// float B x O x H x W. Requires SmallConvSupported(x, weight).
+// float B x O x H x W. Requires SmallConvSupported(x, weight). One layer runs as a
+// one-layer chain (O a multiple of kSmallConvOutBlock) or as the head (O = 1).
 torch::Tensor SmallConvCpu(const torch::Tensor& x, const torch::Tensor& weight,
                            const torch::Tensor& bias, bool relu);
 
@@ -33,13 +34,38 @@ struct SmallConvLayer {
   bool relu = true;
 };
 
+// A layer's weights as the kernel reads them: [group][c][ky][kx][block] (one contiguous
+// run of broadcasts per tap), and its biases (zero when it has none).
+struct SmallConvPacked {
+  std::vector<float> weights, biases;
+  int64_t outs = 0, c = 0, k = 0, taps = 0;
+  bool relu = true;
+};
+
 // The layers one after another, each as SmallConvCpu, computed a row at a time with each
 // intermediate map held in a line buffer of k rows: only the first input and the last
 // output pass through memory (the detector's blocks were bound by it, 3 maps each
 // written and read back per level). Each thread runs a band of rows, recomputing the
 // few rows of halo the bands share. Every layer must be SmallConvSupported on its input,
-// with a multiple of kSmallConvOutBlock outputs.
+// with a multiple of kSmallConvOutBlock outputs. The weights are packed once, at
+// construction (a folded detector packs its blocks when it folds them).
+class SmallConvChain {
+ public:
+  // Requires Supported(layers) for some input; copies the weights.
+  explicit SmallConvChain(const std::vector<SmallConvLayer>& layers);
+  // The chain's layers can run on x (its shape, type, gradient and this CPU).
+  bool Supports(const torch::Tensor& x) const;
+  // Requires Supports(x).
+  torch::Tensor Run(const torch::Tensor& x) const;
+  // Multiply-adds per output pixel of the whole chain (for the FLOP counters).
+  int64_t MacsPerPixel() const;
+
+ private:
+  std::vector<SmallConvPacked> packed_;
+};
+
 bool SmallConvChainSupported(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers);
+// SmallConvChain(layers).Run(x).
 torch::Tensor SmallConvChainCpu(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers);
 
 // The detector's head without its full-resolution map: the channels of `maps` (each

@@ -130,7 +130,7 @@ TEST(SmallConv, RefusesWhatItCannotRun) {
 }
 
 TEST(SmallConv, FoldedDetectorEqualsTrainingDefinition) {
-  // The detector as inference runs it (folded blocks through SmallConvCpu) against the
+  // The detector as inference runs it (folded blocks through the packed chain) against the
   // module as trained, on the same weights with non-trivial batch-norm statistics.
   torch::manual_seed(5);
   DetectorConfig config;
@@ -152,10 +152,8 @@ TEST(SmallConv, FoldedDetectorEqualsTrainingDefinition) {
   for (auto& item : inference->named_buffers())
     item.value().copy_(trained->named_buffers()[item.key()]);
   inference->eval();
-  int folded = 0;
-  for (const auto& m : inference->modules(false))
-    if (auto* block = m->as<ConvBlockImpl>()) folded += block->Fold() ? 1 : 0;
-  EXPECT_EQ(folded, config.num_blocks);
+  EXPECT_EQ(inference->Fold(), config.num_blocks);
+  EXPECT_EQ(inference->Fold(), 0);  // idempotent
   const auto got = inference->forward(img);
   EXPECT_LT(MaxRelativeError(got, expected), 1e-4);
 }
