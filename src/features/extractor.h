@@ -42,7 +42,7 @@ struct HDDNetExtractionOptions {
   bool describe_each_level = true;
   // Sub-pixel keypoint positions from a quadratic fit of the score map around each
   // maximum (RefinePeaks). The release keeps integer level pixels; its effect on
-  // accuracy is measured with eval/ (models/README.md).
+  // accuracy is measured with eval/ (models/experiments.md).
   bool subpixel_refinement = true;
   // How: "quadratic" (the fit above, RefinePeaks) or "soft_argmax" (RefinePeaksSoftArgmax
   // over subpixel_window pixels: the detector's training-time localisation).
