@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "util/cpu_isa.h"
+#include "util/error.h"
 
 namespace hddnet::nets {
 
@@ -77,6 +78,31 @@ void FilterRowBlocked(const float* const* rows, const float* filters, int nk, in
   }
 }
 
+// The same for AVX2 + FMA: 8 filters x 8 pixels of accumulators (8 of its 16 registers),
+// each tap 1 load and 8 FMAs; the 32-pixel blocks of the layout above run as four.
+__attribute__((target("avx2,fma")))
+void FilterRowBlockedAvx2(const float* const* rows, const float* filters, int nk, int ks,
+                          const uint8_t* live, int64_t rs, float* resp) {
+  for (int k0 = 0; k0 < nk; k0 += kFilterBlock) {
+    for (int64_t x0 = 0; x0 < rs; x0 += 8) {
+      __m256 acc[kFilterBlock];
+      for (int f = 0; f < kFilterBlock; ++f) acc[f] = _mm256_setzero_ps();
+      for (int dy = 0; dy < ks; ++dy) {
+        const float* row = rows[dy];
+        if (!row) continue;  // outside the image: zero
+        for (int dx = 0; dx < ks; ++dx) {
+          if (!live[dy * ks + dx]) continue;
+          const __m256 v = _mm256_loadu_ps(row + x0 + dx);
+          const float* c = filters + static_cast<int64_t>(k0) * ks * ks + dy * ks + dx;
+          for (int f = 0; f < kFilterBlock; ++f)
+            acc[f] = _mm256_fmadd_ps(_mm256_set1_ps(c[f * ks * ks]), v, acc[f]);
+        }
+      }
+      for (int f = 0; f < kFilterBlock; ++f) _mm256_storeu_ps(resp + (k0 + f) * rs + x0, acc[f]);
+    }
+  }
+}
+
 // Release pooling of one group (rows f_0..f_p-1, then the orthogonal o_0..o_p-1, stride
 // rs): the max over its rotations of f, o f and f^2, relu(max f) and relu(-min f). Loops
 // run along the row so that they vectorise; `tmp` holds the running min.
@@ -127,15 +153,19 @@ void PoolPaper(const float* const* src, int n, int64_t w, float* __restrict o_h,
   }
 }
 
-bool UseBlockedKernel(int nk) {
-  static const bool avx512 = CpuIsaAllowed(CpuIsa::kAvx512);
-  return avx512 && nk % kFilterBlock == 0;
+bool UseBlockedKernel(int nk, CpuIsa isa) {
+  return (isa == CpuIsa::kAvx2 || isa == CpuIsa::kAvx512) && nk % kFilterBlock == 0;
 }
 
 }  // namespace
 
+CpuIsa HandcraftedKernelIsa() {
+  if (CpuIsaAllowed(CpuIsa::kAvx512)) return CpuIsa::kAvx512;
+  return CpuIsaAllowed(CpuIsa::kAvx2) ? CpuIsa::kAvx2 : CpuIsa::kGeneric;
+}
+
 torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x_in, const torch::Tensor& filters_in,
-                                     const DescriptorConfig& c) {
+                                     const DescriptorConfig& c, CpuIsa isa) {
   const auto x = x_in.contiguous();
   const auto filters = filters_in.contiguous();
   const int64_t b = x.size(0), h = x.size(2), w = x.size(3);
@@ -147,7 +177,10 @@ torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x_in, const torch::Ten
   const float* fp = filters.data_ptr<float>();
   float* op = out.data_ptr<float>();
   const bool release = c.variant == DescriptorVariant::kRelease;
-  const bool blocked = UseBlockedKernel(nk);
+  HDDNET_CHECK(CpuIsaAllowed(isa), "HandcraftedFeaturesCpu: instruction set '", CpuIsaName(isa),
+               "' is not available here");
+  const bool blocked = UseBlockedKernel(nk, isa);
+  const bool avx512 = isa == CpuIsa::kAvx512;
   // Taps that are non-zero in some filter (the circular mask zeroes the corners).
   std::vector<uint8_t> live(ks * ks, 0);
   for (int k = 0; k < nk; ++k)
@@ -177,7 +210,11 @@ torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x_in, const torch::Ten
           std::copy(img + yy * w, img + (yy + 1) * w, dst + pad);  // the zeros around stay
           rows[dy] = dst;
         }
-        FilterRowBlocked(rows.data(), fp, nk, ks, live.data(), rs, resp.data());
+        if (avx512) {
+          FilterRowBlocked(rows.data(), fp, nk, ks, live.data(), rs, resp.data());
+        } else {
+          FilterRowBlockedAvx2(rows.data(), fp, nk, ks, live.data(), rs, resp.data());
+        }
       } else {
         FilterRow(img, h, w, y, fp, nk, ks, resp.data());
       }

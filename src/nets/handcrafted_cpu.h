@@ -7,12 +7,19 @@
 #include <torch/torch.h>
 
 #include "nets/model_config.h"
+#include "util/cpu_isa.h"
 
 namespace hddnet::nets {
 
+// The filter bank's register-blocked kernel in this process: avx512 or avx2 (MaxCpuIsa's,
+// capped by HDDNET_MAX_ISA), or generic (a plain loop the compiler vectorises).
+CpuIsa HandcraftedKernelIsa();
+
 // x: B x 1 x H x W float CPU; filters: as registered by HybridDescriptor (release:
 // [main x pool_size, orthogonal x pool_size] per group; paper: one per orientation).
+// isa: another level this process allows, for tests.
 torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x, const torch::Tensor& filters,
-                                     const DescriptorConfig& config);
+                                     const DescriptorConfig& config,
+                                     CpuIsa isa = HandcraftedKernelIsa());
 
 }  // namespace hddnet::nets

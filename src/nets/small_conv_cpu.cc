@@ -8,22 +8,11 @@
 #include <memory>
 #include <vector>
 
-#include "util/cpu_isa.h"
 #include "util/error.h"
 
 namespace hddnet::nets {
 
 namespace {
-
-constexpr int kVecs = 3;            // 16-float vectors per output row and channel
-constexpr int kChunk = 16 * kVecs;  // pixels of a row per pass
-
-// Valid lanes of a 16-float load that starts at column p of a row of width w.
-__attribute__((target("avx512f"))) inline __mmask16 LaneMask(int64_t p, int64_t w) {
-  const int64_t lo = std::clamp<int64_t>(-p, 0, 16), hi = std::clamp<int64_t>(w - p, 0, 16);
-  if (hi <= lo) return 0;
-  return static_cast<__mmask16>(((1u << hi) - 1u) & ~((1u << lo) - 1u));
-}
 
 // Rows of a few planes of width w: row y of plane ci starts at data + ci * plane +
 // slot * w, where slot is y for whole planes (ring 0) or y % ring when the rows live in a
@@ -47,144 +36,95 @@ struct Layer {
   bool relu;
 };
 
-// kChunk pixels from column x0 of kR output rows from y0, for kO output channels and a
-// kK x kK kernel: kO x kR x kVecs accumulators (at most 24 of the 32 registers). The
-// loops unroll completely, so each loaded input vector feeds the kO channels of every
-// output row its input row reaches without a branch. kEdge: the pass reads past the
-// image's edges (zero padding: rows skipped, columns by masked loads, which do not fault
-// on the lanes they skip) or writes past its last column or row.
-template <int kO, int kR, int kK, bool kEdge>
-__attribute__((target("avx512f"))) inline void Pass(const Layer& l, int64_t y0, int64_t x0) {
-  static_assert(kO * kR * kVecs <= 24, "accumulators must stay in registers");
-  constexpr int kPad = kK / 2;
-  __m512 acc[kO][kR][kVecs];
-#pragma GCC unroll 8
-  for (int o = 0; o < kO; ++o) {
-    const __m512 b = _mm512_set1_ps(l.bias[o]);
-#pragma GCC unroll 8
-    for (int r = 0; r < kR; ++r)
-#pragma GCC unroll 3
-      for (int j = 0; j < kVecs; ++j) acc[o][r][j] = b;
+// The kernel (small_conv_kernel.inc) for AVX-512: 32 registers of 16 floats. Eight output
+// channels x 48 pixels of one row a pass; a single output channel, 6 rows x 48 pixels
+// (18 independent accumulators hide the FMA latency that three alone could not).
+namespace avx512_kernel {
+#pragma GCC push_options
+#pragma GCC target("avx512f,fma")
+struct Isa {
+  using V = __m512;
+  using M = __mmask16;
+  static constexpr int kLanes = 16;
+  static constexpr int kMaxAccumulators = 24;
+  template <int kO>
+  static constexpr int kVecs = 3;
+  template <int kO>
+  static constexpr int kRows = kO == 1 ? 6 : 1;
+  static V Set1(float f) { return _mm512_set1_ps(f); }
+  static V Load(const float* p) { return _mm512_loadu_ps(p); }
+  static V MaskLoad(M m, const float* p) { return _mm512_maskz_loadu_ps(m, p); }
+  static void Store(float* p, V v) { _mm512_storeu_ps(p, v); }
+  static void MaskStore(float* p, M m, V v) { _mm512_mask_storeu_ps(p, m, v); }
+  static V Fma(V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); }
+  // A zero-masked move (GCC 12 warns about _mm512_max_ps's undefined operand).
+  static V Relu(V a) {
+    return _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(a, _mm512_setzero_ps(), _CMP_GT_OQ), a);
   }
-  __mmask16 masks[kVecs][kK];
-  if constexpr (kEdge) {
-    for (int j = 0; j < kVecs; ++j)
-      for (int kx = 0; kx < kK; ++kx) masks[j][kx] = LaneMask(x0 + 16 * j + kx - kPad, l.w);
+  // Valid lanes of a load that starts at column p of a row of width w.
+  static M Mask(int64_t p, int64_t w) {
+    const int64_t lo = std::clamp<int64_t>(-p, 0, 16), hi = std::clamp<int64_t>(w - p, 0, 16);
+    if (hi <= lo) return 0;
+    return static_cast<M>(((1u << hi) - 1u) & ~((1u << lo) - 1u));
   }
-  for (int64_t ci = 0; ci < l.c; ++ci) {
-    const float* wc = l.packed + ci * kK * kK * kO;
-    if constexpr (kO == 1) {
-      // One output channel: a kernel row's kK weights stay in registers and each input
-      // vector is an FMA's memory operand (loads and FMAs then both run at two a cycle);
-      // sharing loads across rows as below made GCC spill the accumulators.
-#pragma GCC unroll 7
-      for (int ky = 0; ky < kK; ++ky) {
-        __m512 wv[kK];
-#pragma GCC unroll 7
-        for (int kx = 0; kx < kK; ++kx) wv[kx] = _mm512_set1_ps(wc[ky * kK + kx]);
-#pragma GCC unroll 8
-        for (int r = 0; r < kR; ++r) {
-          const int64_t yy = y0 + r + ky - kPad;
-          if (kEdge && (yy < 0 || yy >= l.h)) continue;
-          const float* row = l.x.Row(ci, yy, l.w) + x0 - kPad;
-#pragma GCC unroll 7
-          for (int kx = 0; kx < kK; ++kx)
-#pragma GCC unroll 3
-            for (int j = 0; j < kVecs; ++j) {
-              const __m512 v = kEdge ? _mm512_maskz_loadu_ps(masks[j][kx], row + kx + 16 * j)
-                                     : _mm512_loadu_ps(row + kx + 16 * j);
-              acc[0][r][j] = _mm512_fmadd_ps(wv[kx], v, acc[0][r][j]);
-            }
-        }
-      }
-      continue;
-    }
-#pragma GCC unroll 12
-    for (int i = 0; i < kR + kK - 1; ++i) {  // input rows y0 - pad .. y0 + kR - 1 + pad
-      const int64_t yy = y0 + i - kPad;
-      if (kEdge && (yy < 0 || yy >= l.h)) continue;  // zero padding above and below
-      // Column x0 - pad of the input row; the masked loads never touch lanes before 0.
-      const float* row = l.x.Row(ci, yy, l.w) + x0 - kPad;
-#pragma GCC unroll 7
-      for (int kx = 0; kx < kK; ++kx) {
-        __m512 v[kVecs];
-#pragma GCC unroll 3
-        for (int j = 0; j < kVecs; ++j) {
-          if constexpr (kEdge) {
-            v[j] = _mm512_maskz_loadu_ps(masks[j][kx], row + kx + 16 * j);
-          } else {
-            v[j] = _mm512_loadu_ps(row + kx + 16 * j);
-          }
-        }
-#pragma GCC unroll 8
-        for (int r = 0; r < kR; ++r) {
-          const int ky = i - r;  // this input row's tap for output row y0 + r
-          if (ky < 0 || ky >= kK) continue;  // decided at compile time
-          const float* wk = wc + (ky * kK + kx) * kO;
-#pragma GCC unroll 8
-          for (int o = 0; o < kO; ++o) {
-            const __m512 wv = _mm512_set1_ps(wk[o]);
-#pragma GCC unroll 3
-            for (int j = 0; j < kVecs; ++j)
-              acc[o][r][j] = _mm512_fmadd_ps(wv, v[j], acc[o][r][j]);
-          }
-        }
-      }
-    }
+};
+#include "nets/small_conv_kernel.inc"
+#pragma GCC pop_options
+}  // namespace avx512_kernel
+
+// The same kernel for AVX2 + FMA: 16 registers of 8 floats. Eight output channels x 8
+// pixels a pass (each input vector still feeds 8 FMAs); a single output channel, 4 rows x
+// 16 pixels, which leaves registers for a 7-tap kernel row's weights.
+namespace avx2_kernel {
+#pragma GCC push_options
+#pragma GCC target("avx2,fma")
+struct Isa {
+  using V = __m256;
+  using M = __m256i;
+  static constexpr int kLanes = 8;
+  static constexpr int kMaxAccumulators = 8;
+  template <int kO>
+  static constexpr int kVecs = kO == 1 ? 2 : 1;
+  template <int kO>
+  static constexpr int kRows = kO == 1 ? 4 : 1;
+  static V Set1(float f) { return _mm256_set1_ps(f); }
+  static V Load(const float* p) { return _mm256_loadu_ps(p); }
+  // Masked lanes are not read (and do not fault), as with AVX-512's masked loads.
+  static V MaskLoad(M m, const float* p) { return _mm256_maskload_ps(p, m); }
+  static void Store(float* p, V v) { _mm256_storeu_ps(p, v); }
+  static void MaskStore(float* p, M m, V v) { _mm256_maskstore_ps(p, m, v); }
+  static V Fma(V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); }
+  static V Relu(V a) { return _mm256_max_ps(a, _mm256_setzero_ps()); }
+  static M Mask(int64_t p, int64_t w) {
+    const int lo = static_cast<int>(std::clamp<int64_t>(-p, 0, 8));
+    const int hi = static_cast<int>(std::clamp<int64_t>(w - p, 0, 8));
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    return _mm256_and_si256(_mm256_cmpgt_epi32(_mm256_set1_epi32(hi), lane),
+                            _mm256_cmpgt_epi32(lane, _mm256_set1_epi32(lo - 1)));
   }
-  // Every loop over the accumulators unrolls: one indexed at run time would keep them
-  // all in memory.
-  const __m512 zero = _mm512_setzero_ps();
-#pragma GCC unroll 8
-  for (int r = 0; r < kR; ++r) {
-    if (kEdge && y0 + r >= l.h) continue;
-#pragma GCC unroll 8
-    for (int o = 0; o < kO; ++o) {
-      float* dst = l.out.Row(o, y0 + r, l.w) + x0;
-#pragma GCC unroll 3
-      for (int j = 0; j < kVecs; ++j) {
-        // ReLU as a zero-masked move (GCC 12 warns about _mm512_max_ps's undefined operand).
-        const __m512 a = acc[o][r][j];
-        const __m512 v = l.relu ? _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(a, zero, _CMP_GT_OQ), a) : a;
-        if constexpr (kEdge) {
-          _mm512_mask_storeu_ps(dst + 16 * j, LaneMask(x0 + 16 * j, l.w), v);
-        } else {
-          _mm512_storeu_ps(dst + 16 * j, v);
-        }
-      }
-    }
-  }
+};
+#include "nets/small_conv_kernel.inc"
+#pragma GCC pop_options
+}  // namespace avx2_kernel
+
+// One instruction set's entry points.
+struct Kernels {
+  void (*chain_pass)(const Layer&, int, int64_t);  // kSmallConvOutBlock channels, one row
+  void (*head_pass)(const Layer&, int, int64_t);   // one channel, head_rows rows
+  int head_rows;
+};
+
+const Kernels& KernelsFor(CpuIsa isa) {
+  HDDNET_CHECK((isa == CpuIsa::kAvx2 || isa == CpuIsa::kAvx512) && CpuIsaAllowed(isa),
+               "small convolution kernels: instruction set '", CpuIsaName(isa),
+               "' is not available here (", CpuIsaName(MaxCpuIsa()), ")");
+  static const Kernels avx512{avx512_kernel::ChainRows, avx512_kernel::HeadRows,
+                              avx512_kernel::kHeadRows};
+  static const Kernels avx2{avx2_kernel::ChainRows, avx2_kernel::HeadRows,
+                            avx2_kernel::kHeadRows};
+  return isa == CpuIsa::kAvx512 ? avx512 : avx2;
 }
 
-// Output rows y0 .. y0 + kR - 1 (those below H are skipped).
-template <int kO, int kR, int kK>
-__attribute__((target("avx512f"))) void Rows(const Layer& l, int64_t y0) {
-  constexpr int kPad = kK / 2;
-  const bool rows_inside = y0 - kPad >= 0 && y0 + kR + kPad <= l.h;
-  for (int64_t x0 = 0; x0 < l.w; x0 += kChunk) {
-    if (rows_inside && x0 - kPad >= 0 && x0 + kChunk + kPad <= l.w) {
-      Pass<kO, kR, kK, false>(l, y0, x0);
-    } else {
-      Pass<kO, kR, kK, true>(l, y0, x0);
-    }
-  }
-}
-
-template <int kO, int kR>
-void RowsOfKernel(const Layer& l, int k, int64_t y0) {
-  switch (k) {
-    case 1: return Rows<kO, kR, 1>(l, y0);
-    case 3: return Rows<kO, kR, 3>(l, y0);
-    case 5: return Rows<kO, kR, 5>(l, y0);
-    default: return Rows<kO, kR, 7>(l, y0);
-  }
-}
-static_assert(kSmallConvMaxKernel == 7, "RowsOfKernel instantiates the odd sizes up to 7");
-
-// Eight output channels a pass, one row; a single output channel, six rows (18
-// independent accumulators hide the FMA latency that three alone could not).
-template <int kO>
-constexpr int kRowsPerPass = kO == 1 ? 6 : 1;
 
 SmallConvPacked Pack(const torch::Tensor& weight, const torch::Tensor& bias, bool relu, int ko) {
   SmallConvPacked p;
@@ -209,9 +149,14 @@ SmallConvPacked Pack(const torch::Tensor& weight, const torch::Tensor& bias, boo
 
 }  // namespace
 
+CpuIsa SmallConvIsa() {
+  if (CpuIsaAllowed(CpuIsa::kAvx512)) return CpuIsa::kAvx512;
+  return CpuIsaAllowed(CpuIsa::kAvx2) ? CpuIsa::kAvx2 : CpuIsa::kGeneric;
+}
+
 bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight) {
-  static const bool avx512 = CpuIsaAllowed(CpuIsa::kAvx512);
-  return avx512 && x.device().is_cpu() && x.scalar_type() == torch::kFloat32 && x.dim() == 4 &&
+  static const bool kernels = SmallConvIsa() != CpuIsa::kGeneric;
+  return kernels && x.device().is_cpu() && x.scalar_type() == torch::kFloat32 && x.dim() == 4 &&
          !(torch::GradMode::is_enabled() && (x.requires_grad() || weight.requires_grad())) &&
          weight.scalar_type() == torch::kFloat32 && weight.dim() == 4 &&
          weight.size(1) == x.size(1) &&
@@ -221,13 +166,13 @@ bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight) {
 }
 
 torch::Tensor SmallConvCpu(const torch::Tensor& x, const torch::Tensor& weight,
-                           const torch::Tensor& bias, bool relu) {
+                           const torch::Tensor& bias, bool relu, CpuIsa isa) {
   HDDNET_CHECK(SmallConvSupported(x, weight), "SmallConvCpu: unsupported layer");
   if (weight.size(0) == 1) {
     const auto ones = torch::ones({x.size(1)}), zeros = torch::zeros({x.size(1)});
-    return SmallConvHeadCpu({x}, x.size(2), x.size(3), ones, zeros, weight, bias, relu);
+    return SmallConvHeadCpu({x}, x.size(2), x.size(3), ones, zeros, weight, bias, relu, isa);
   }
-  return SmallConvChain({{weight, bias, relu}}).Run(x);
+  return SmallConvChain({{weight, bias, relu}}).Run(x, isa);
 }
 
 bool SmallConvChainSupported(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers) {
@@ -267,13 +212,15 @@ int64_t SmallConvChain::MacsPerPixel() const {
   return macs;
 }
 
-torch::Tensor SmallConvChainCpu(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers) {
+torch::Tensor SmallConvChainCpu(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers,
+                                CpuIsa isa) {
   HDDNET_CHECK(SmallConvChainSupported(x, layers), "SmallConvChainCpu: unsupported layers");
-  return SmallConvChain(layers).Run(x);
+  return SmallConvChain(layers).Run(x, isa);
 }
 
-torch::Tensor SmallConvChain::Run(const torch::Tensor& x_in) const {
+torch::Tensor SmallConvChain::Run(const torch::Tensor& x_in, CpuIsa isa) const {
   HDDNET_CHECK(Supports(x_in), "SmallConvChain: unsupported input");
+  const auto rows = KernelsFor(isa).chain_pass;
   constexpr int kO = kSmallConvOutBlock;
   const auto x = x_in.contiguous();
   const int64_t b = x.size(0), h = x.size(2), w = x.size(3);
@@ -313,7 +260,7 @@ torch::Tensor SmallConvChain::Run(const torch::Tensor& x_in) const {
             o.data += g * kO * o.plane;
             const Layer l{src[i], packed[i].c, h, w, packed[i].weights.data() + g * packed[i].taps * kO,
                           packed[i].biases.data() + g * kO, o, packed[i].relu};
-            RowsOfKernel<kO, 1>(l, static_cast<int>(packed[i].k), next[i]);
+            rows(l, static_cast<int>(packed[i].k), next[i]);
           }
         }
       };
@@ -351,10 +298,12 @@ bool SmallConvHeadSupported(const std::vector<torch::Tensor>& maps, const torch:
 
 torch::Tensor SmallConvHeadCpu(const std::vector<torch::Tensor>& maps_in, int64_t h, int64_t w,
                                const torch::Tensor& scale_in, const torch::Tensor& shift_in,
-                               const torch::Tensor& weight, const torch::Tensor& bias, bool relu) {
+                               const torch::Tensor& weight, const torch::Tensor& bias, bool relu,
+                               CpuIsa isa) {
   HDDNET_CHECK(SmallConvHeadSupported(maps_in, weight) && h > 0 && w > 0,
                "SmallConvHeadCpu: unsupported maps or layer");
-  constexpr int kR = kRowsPerPass<1>;
+  const Kernels& kernels = KernelsFor(isa);
+  const int64_t kR = kernels.head_rows;
   std::vector<torch::Tensor> maps;
   for (const auto& m : maps_in) maps.push_back(m.contiguous());
   const int64_t b = maps[0].size(0);
@@ -448,7 +397,7 @@ torch::Tensor SmallConvHeadCpu(const std::vector<torch::Tensor>& maps_in, int64_
         }
         const Layer l{lines, p.c, h, w, p.weights.data(), p.biases.data(),
                       {out.data_ptr<float>() + bi * h * w, h * w, 0}, relu};
-        RowsOfKernel<1, kR>(l, k, y0);
+        kernels.head_pass(l, k, y0);
       }
     }
   });

@@ -3,21 +3,29 @@
 // inference. oneDNN's and LibTorch's kernels block over channels in 16s and more, so 8
 // output channels ran them at 17 % of this CPU's FMA peak (79 GFLOP/s over the detector
 // on 2 threads); this kernel keeps 8 output channels x 48 pixels of a row in 24 AVX-512
-// registers, so each loaded input vector feeds 8 FMAs. It equals torch::conv2d within
-// float rounding (tests/nets/small_conv_cpu_test.cc).
+// registers, so each loaded input vector feeds 8 FMAs (on AVX2, 8 channels x 8 pixels in
+// 8 of its 16 registers; one kernel source, small_conv_kernel.inc, for both). It equals
+// torch::conv2d within float rounding (tests/nets/small_conv_cpu_test.cc).
 #include <torch/torch.h>
 
 #include <vector>
 
+#include "util/cpu_isa.h"
+
 namespace hddnet::nets {
 
 // Output channels one pass of the kernel holds in registers: a layer's count must be a
-// multiple of it, or 1 (the detector's last layer, run six rows a pass).
+// multiple of it, or 1 (the detector's last layer, run several rows a pass).
 inline constexpr int kSmallConvOutBlock = 8;
 // The widest kernel it takes (odd sizes 1 .. 7).
 inline constexpr int kSmallConvMaxKernel = 7;
 
-// True when SmallConvCpu can run this layer here: this CPU has AVX-512, x is a float
+// The instruction set the kernels run with in this process: avx512 or avx2 (MaxCpuIsa's,
+// so HDDNET_MAX_ISA=avx2 runs the AVX2 kernel), or generic when neither (nothing is
+// supported). The functions below take another that this process allows, for tests.
+CpuIsa SmallConvIsa();
+
+// True when SmallConvCpu can run this layer here: this CPU has AVX2 and FMA, x is a float
 // CPU tensor B x C x H x W that needs no gradient, weight O x C x k x k float with O 1 or a
 // multiple of kSmallConvOutBlock and k odd, at most kSmallConvMaxKernel.
 bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight);
@@ -26,7 +34,7 @@ bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight);
 // float B x O x H x W. Requires SmallConvSupported(x, weight). One layer runs as a
 // one-layer chain (O a multiple of kSmallConvOutBlock) or as the head (O = 1).
 torch::Tensor SmallConvCpu(const torch::Tensor& x, const torch::Tensor& weight,
-                           const torch::Tensor& bias, bool relu);
+                           const torch::Tensor& bias, bool relu, CpuIsa isa = SmallConvIsa());
 
 // One layer of a chain: conv2d (stride 1, "same" zero padding), bias, optional ReLU.
 struct SmallConvLayer {
@@ -56,7 +64,7 @@ class SmallConvChain {
   // The chain's layers can run on x (its shape, type, gradient and this CPU).
   bool Supports(const torch::Tensor& x) const;
   // Requires Supports(x).
-  torch::Tensor Run(const torch::Tensor& x) const;
+  torch::Tensor Run(const torch::Tensor& x, CpuIsa isa = SmallConvIsa()) const;
   // Multiply-adds per output pixel of the whole chain (for the FLOP counters).
   int64_t MacsPerPixel() const;
 
@@ -66,7 +74,8 @@ class SmallConvChain {
 
 bool SmallConvChainSupported(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers);
 // SmallConvChain(layers).Run(x).
-torch::Tensor SmallConvChainCpu(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers);
+torch::Tensor SmallConvChainCpu(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers,
+                                CpuIsa isa = SmallConvIsa());
 
 // The detector's head without its full-resolution map: the channels of `maps` (each
 // B x C_i x h_i x w_i float, resized bilinearly with align_corners to h x w as
@@ -78,6 +87,7 @@ torch::Tensor SmallConvChainCpu(const torch::Tensor& x, const std::vector<SmallC
 bool SmallConvHeadSupported(const std::vector<torch::Tensor>& maps, const torch::Tensor& weight);
 torch::Tensor SmallConvHeadCpu(const std::vector<torch::Tensor>& maps, int64_t h, int64_t w,
                                const torch::Tensor& scale, const torch::Tensor& shift,
-                               const torch::Tensor& weight, const torch::Tensor& bias, bool relu);
+                               const torch::Tensor& weight, const torch::Tensor& bias, bool relu,
+                               CpuIsa isa = SmallConvIsa());
 
 }  // namespace hddnet::nets

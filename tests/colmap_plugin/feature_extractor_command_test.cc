@@ -156,8 +156,8 @@ TEST(HddnetColmapCommand, VersionNamesTheVersionAndTheDefaultModelsHash) {
   EXPECT_EQ(RunHddnetColmap("version").out, r.out);
 }
 
-// HDDNET_MAX_ISA=avx2 runs the code path of an AVX2 machine (LibTorch's convolutions where our
-// AVX-512 kernels would run, LibTorch and oneDNN capped too): the same keypoints as the full
+// HDDNET_MAX_ISA=avx2 runs the code path of an AVX2 machine (our kernels' AVX2 versions where
+// the AVX-512 ones would run, LibTorch and oneDNN capped too): the same keypoints as the full
 // path, in float. oneDNN capped below bf16 makes "precision auto" choose float: with bf16 it
 // failed every image (issue 31). A bad cap is refused before anything runs.
 TEST(HddnetColmapCommand, IsaCapRunsTheCappedPathWithTheSameKeypoints) {

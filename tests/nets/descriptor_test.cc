@@ -1,4 +1,5 @@
 #include "nets/descriptor.h"
+#include "nets/handcrafted_cpu.h"
 
 #include <gtest/gtest.h>
 
@@ -136,6 +137,14 @@ TEST(HandcraftedBlock, FusedCpuKernelEqualsTensorOps) {
       auto generic = net->HandcraftedFeaturesGeneric(x);
       ASSERT_EQ(fused.sizes(), generic.sizes());
       EXPECT_LT((fused - generic).abs().max().item<float>(), 1e-5) << DescriptorVariantName(cfg.variant) << " w " << w;
+      // Each kernel this CPU has (the AVX2 one on every CI machine), not only the best.
+      const auto filters = net->named_buffers()["fixed_filters"];
+      for (CpuIsa isa : {CpuIsa::kGeneric, CpuIsa::kAvx2, CpuIsa::kAvx512}) {
+        if (!CpuIsaAllowed(isa)) continue;
+        const auto got = HandcraftedFeaturesCpu(x, filters, cfg, isa);
+        EXPECT_LT((got - generic).abs().max().item<float>(), 1e-5)
+            << DescriptorVariantName(cfg.variant) << " w " << w << ", " << CpuIsaName(isa);
+      }
     }
   }
 }

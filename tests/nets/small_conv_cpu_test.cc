@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <tuple>
+#include <vector>
 
 #include "nets/hddnet.h"
 #include "nets/keynet.h"
@@ -17,11 +18,20 @@ double MaxRelativeError(const torch::Tensor& a, const torch::Tensor& b) {
   return ((a - b).abs().max() / (1 + b.abs().max())).item<double>();
 }
 
+// The kernels this CPU can run (AVX2 on every CI machine, AVX-512 where there is one):
+// each is checked against LibTorch, and the two against each other.
+std::vector<CpuIsa> KernelIsas() {
+  std::vector<CpuIsa> isas;
+  for (CpuIsa isa : {CpuIsa::kAvx2, CpuIsa::kAvx512})
+    if (CpuIsaAllowed(isa)) isas.push_back(isa);
+  return isas;
+}
+
 TEST(SmallConv, EqualsConv2dOverShapesAndBorders) {
   torch::NoGradGuard no_grad;
   torch::manual_seed(3);
   if (!SmallConvSupported(torch::zeros({1, 1, 4, 4}), torch::zeros({8, 1, 3, 3})))
-    GTEST_SKIP() << "no AVX-512 on this CPU: the networks use LibTorch's convolution";
+    GTEST_SKIP() << "no AVX2 on this CPU: the networks use LibTorch's convolution";
   // Widths below, at and past one 48-pixel chunk and a pad; heights below the kernel.
   for (auto [b, c, o, k, h, w] : {std::tuple{1, 10, 8, 5, 37, 101}, std::tuple{2, 8, 8, 5, 9, 48},
                                   std::tuple{1, 8, 16, 3, 20, 50}, std::tuple{1, 1, 8, 7, 3, 5},
@@ -34,23 +44,34 @@ TEST(SmallConv, EqualsConv2dOverShapesAndBorders) {
     for (bool relu : {false, true}) {
       auto expected = torch::conv2d(x, wt, bias, 1, k / 2);
       if (relu) expected = expected.relu();
-      const auto got = SmallConvCpu(x, wt, bias, relu);
-      ASSERT_EQ(got.sizes(), expected.sizes());
-      EXPECT_LT(MaxRelativeError(got, expected), 1e-5)
-          << b << "x" << c << "x" << h << "x" << w << " -> " << o << ", k " << k << ", relu " << relu;
+      torch::Tensor first;
+      for (CpuIsa isa : KernelIsas()) {
+        const auto got = SmallConvCpu(x, wt, bias, relu, isa);
+        ASSERT_EQ(got.sizes(), expected.sizes());
+        EXPECT_LT(MaxRelativeError(got, expected), 1e-5)
+            << CpuIsaName(isa) << ": " << b << "x" << c << "x" << h << "x" << w << " -> " << o
+            << ", k " << k << ", relu " << relu;
+        if (first.defined()) {
+          EXPECT_LT(MaxRelativeError(got, first), 1e-5) << "avx512 vs avx2";
+        }
+        first = got;
+      }
     }
   }
   // No bias; a non-contiguous input.
   const auto x = torch::randn({1, 20, 8, 30}).slice(1, 0, 20, 2);
   const auto wt = torch::randn({8, 10, 5, 5});
-  EXPECT_LT(MaxRelativeError(SmallConvCpu(x, wt, {}, false), torch::conv2d(x, wt, {}, 1, 2)), 1e-5);
+  for (CpuIsa isa : KernelIsas())
+    EXPECT_LT(MaxRelativeError(SmallConvCpu(x, wt, {}, false, isa), torch::conv2d(x, wt, {}, 1, 2)),
+              1e-5)
+        << CpuIsaName(isa);
 }
 
 TEST(SmallConv, ChainEqualsTheLayersOneAfterAnother) {
   torch::NoGradGuard no_grad;
   torch::manual_seed(4);
   if (!SmallConvSupported(torch::zeros({1, 1, 4, 4}), torch::zeros({8, 1, 3, 3})))
-    GTEST_SKIP() << "no AVX-512 on this CPU: the networks use LibTorch's convolution";
+    GTEST_SKIP() << "no AVX2 on this CPU: the networks use LibTorch's convolution";
   const int threads = at::get_num_threads();
   // Heights below the chain's halo, one row, odd widths; 1 and 3 threads (bands whose
   // halos overlap, and bands that cross from one image of the batch to the next).
@@ -69,9 +90,12 @@ TEST(SmallConv, ChainEqualsTheLayersOneAfterAnother) {
         if (l.relu) expected = expected.relu();
       }
       ASSERT_TRUE(SmallConvChainSupported(x, chain));
-      const auto got = SmallConvChainCpu(x, chain);
-      ASSERT_EQ(got.sizes(), expected.sizes());
-      EXPECT_LT(MaxRelativeError(got, expected), 1e-5) << b << "x" << h << "x" << w << ", " << t;
+      for (CpuIsa isa : KernelIsas()) {
+        const auto got = SmallConvChainCpu(x, chain, isa);
+        ASSERT_EQ(got.sizes(), expected.sizes());
+        EXPECT_LT(MaxRelativeError(got, expected), 1e-5)
+            << CpuIsaName(isa) << ": " << b << "x" << h << "x" << w << ", " << t;
+      }
     }
   }
   at::set_num_threads(threads);
@@ -87,7 +111,7 @@ TEST(SmallConv, HeadEqualsResizeCatAffineConv) {
   torch::NoGradGuard no_grad;
   torch::manual_seed(6);
   if (!SmallConvSupported(torch::zeros({1, 1, 4, 4}), torch::zeros({8, 1, 3, 3})))
-    GTEST_SKIP() << "no AVX-512 on this CPU: the networks use LibTorch's convolution";
+    GTEST_SKIP() << "no AVX2 on this CPU: the networks use LibTorch's convolution";
   const int threads = at::get_num_threads();
   // Output sizes below and above one pass of rows; maps at the output's size, smaller,
   // and a single row or column.
@@ -105,9 +129,12 @@ TEST(SmallConv, HeadEqualsResizeCatAffineConv) {
       const auto cat = torch::cat(resized, 1) * scale.view({1, -1, 1, 1}) + shift.view({1, -1, 1, 1});
       const auto expected = torch::conv2d(cat, weight, bias, 1, 2).relu();
       ASSERT_TRUE(SmallConvHeadSupported(maps, weight));
-      const auto got = SmallConvHeadCpu(maps, h, w, scale, shift, weight, bias, true);
-      ASSERT_EQ(got.sizes(), expected.sizes());
-      EXPECT_LT(MaxRelativeError(got, expected), 1e-5) << b << "x" << h << "x" << w << ", " << t;
+      for (CpuIsa isa : KernelIsas()) {
+        const auto got = SmallConvHeadCpu(maps, h, w, scale, shift, weight, bias, true, isa);
+        ASSERT_EQ(got.sizes(), expected.sizes());
+        EXPECT_LT(MaxRelativeError(got, expected), 1e-5)
+            << CpuIsaName(isa) << ": " << b << "x" << h << "x" << w << ", " << t;
+      }
     }
   }
   at::set_num_threads(threads);
