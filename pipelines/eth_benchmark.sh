@@ -35,6 +35,8 @@
 # Both use the same camera handling (COLMAP's ImageReader defaults, or with --intrinsics
 # ground_truth the scene's), mapper and analysis.
 #
+# Another table gives each method's wall time per stage (extraction, matching,
+# verification, mapper), their total and its ratio to SIFT cut's in the same run.
 # Every model the mapper makes is reported (images / points each) with the images left
 # outside the largest one; a mapper that finds no initial pair says so in the status. A
 # method that fails gets its row ("failed: <stage>") and the end of its log, and the others
@@ -200,6 +202,26 @@ write_report() {
     for sname in $SNAMES; do
       for method in $METHODS; do if [[ -s "$OUT/$sname/$method/seed_row.md" ]]; then cat "$OUT/$sname/$method/seed_row.md"; fi; done; done
   fi
+  if ls "$OUT"/*/*/time_row.md > /dev/null 2>&1; then
+    echo
+    echo "## Wall time of the SfM run per stage (seconds, seed 0's run)"
+    echo
+    echo "Extraction includes SIFT cut's feature_cutter; COLMAP's SIFT matcher verifies as it matches, so its"
+    echo "verification is in matching. Total: the four stages. x SIFT cut: the total over SIFT cut's in the same run."
+    echo
+    echo "| scene | method | extraction | matching | verification | mapper | total | x SIFT cut |"
+    echo "|---|---|---|---|---|---|---|---|"
+    local ref tot ratio
+    for sname in $SNAMES; do
+      ref=$(cat "$OUT/$sname/sift_cut/total_seconds" 2>/dev/null || true)
+      for method in $METHODS; do
+        [[ -s "$OUT/$sname/$method/time_row.md" ]] || continue
+        tot=$(cat "$OUT/$sname/$method/total_seconds" 2>/dev/null || true)
+        ratio=$(awk -v a="$tot" -v b="$ref" 'BEGIN { if (a != "" && b != "" && b > 0) printf "%.2f", a / b; else printf "-" }')
+        printf "%s %s |\n" "$(tr -d '\n' < "$OUT/$sname/$method/time_row.md")" "$ratio"
+      done
+    done
+  fi
   if [[ $any == 1 ]]; then
     echo
     echo "## Failures"
@@ -248,7 +270,7 @@ for scene in $SCENES; do
       echo "== $sname / $method: completed by an earlier run with the same options (kept; --resume 0 redoes it)"
       continue
     fi
-    ROWS=""; JSON_ENTRIES=""; PICS=""; SEED_ROWS=""
+    ROWS=""; JSON_ENTRIES=""; PICS=""; SEED_ROWS=""; TIME_ROWS=""
     rm -rf "$w"; mkdir -p "$w/sparse"
     log="$w/pipeline.log"; db="$w/database.db"
     (cd "$imgs" && find . -maxdepth 1 -type f \( -iname '*.jpg' -o -iname '*.jpeg' -o -iname '*.png' -o -iname '*.ppm' -o -iname '*.pgm' -o -iname '*.tif' -o -iname '*.bmp' \) | sed 's|^\./||' | sort) > "$w/image_list.txt"
@@ -370,6 +392,12 @@ for scene in $SCENES; do
       grep -q "^COLMAP's mapper found no good initial image pair" "$log" && models+="; no initial pair for the rest"
     fi
     [[ -n "$reg" ]] && outside=$((nimg - reg))
+    # The whole SfM run's wall time, when every stage ran (issue 31: against SIFT's).
+    t_total=""
+    [[ "$status" == ok && -n "$t_map" ]] && t_total=$(awk -v a="$t_ext" -v b="$t_match" -v c="$t_ver" -v d="$t_map" \
+      'BEGIN { printf "%.1f", a + b + (c ~ /^[0-9.]+$/ ? c : 0) + d }')
+    printf "%s" "$t_total" > "$w/total_seconds"
+    TIME_ROWS+="| $sname | $method | ${t_ext:--} | ${t_match:--} | ${t_ver:--} | ${t_map:--} | ${t_total:--} |"$'\n'
     ROWS+="| $sname | $label | $nimg | ${reg:--} | ${pts:--} | ${obs:--} | ${tl:--} | ${opi:--} | ${rep:--} | ${ipairs:--} | ${imatches:--} | ${perr:--} | ${rerr:--} | ${t_ext:--} | ${t_match:--} | ${t_ver:--} | ${t_map:--} | $status | ${models:--} | ${outside:--} |"$'\n'
     seeds_json=""
     if [[ "$SEEDS" -gt 1 && "$status" == ok ]]; then
@@ -393,13 +421,14 @@ for scene in $SCENES; do
     entry="{\"scene\": \"$sname\", \"method\": \"$method\", \"status\": \"$status\", \"images\": $nimg,"
     entry+=" \"intrinsics\": \"$INTRINSICS\","
     entry+=" \"inlier_pairs\": ${ipairs:-null}, \"inlier_matches\": ${imatches:-null},"
-    entry+=" \"seconds\": {\"extraction\": ${t_ext:-null}, \"matching\": ${t_match:-null}, \"verification\": $( [[ "$t_ver" =~ ^[0-9.]+$ ]] && echo "$t_ver" || echo null ), \"mapper\": ${t_map:-null}},"
+    entry+=" \"seconds\": {\"extraction\": ${t_ext:-null}, \"matching\": ${t_match:-null}, \"verification\": $( [[ "$t_ver" =~ ^[0-9.]+$ ]] && echo "$t_ver" || echo null ), \"mapper\": ${t_map:-null}, \"total\": ${t_total:-null}},"
     entry+=" \"models\": $( [[ -f "$log" ]] && models_json "$log" || echo "[]" ), \"images_outside_largest\": ${outside:-null},"
     entry+=" \"model\": $model_json"
     [[ -n "$seeds_json" ]] && entry+=", \"mapper_seeds\": [$seeds_json]"
     entry+="}"
     JSON_ENTRIES+="${JSON_ENTRIES:+,$'\n'}$entry"
     printf "%s" "$ROWS" > "$w/row.md"; printf "%s" "$SEED_ROWS" > "$w/seed_row.md"
+    printf "%s" "$TIME_ROWS" > "$w/time_row.md"
     printf "%s" "$PICS" > "$w/pictures.md"; printf "%s" "$JSON_ENTRIES" > "$w/entry.json"
     if [[ "$status" != ok && "$status" != skipped* ]]; then
       failure_section "$sname / $label: $status" "$sname/$method/pipeline.log" "$fail_tail" > "$w/failure.md"

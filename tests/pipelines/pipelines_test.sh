@@ -43,6 +43,17 @@ for m in sift_cut hddnet hddnet-sfm; do
     || fail "eth $m: median position error over seeds '$(cell "$r" 6)'"
 done
 [[ $(grep -c '"random_seed": ' "$TMP/eth/results.json") == 6 ]] || fail "results.json lacks the seeds' models"
+# The whole run's wall time per stage, side by side: every stage of each method, the total
+# their sum, SIFT cut's ratio 1.
+grep -q '^## Wall time of the SfM run per stage' "$TMP/eth/results.md" || fail "no wall-time table"
+for m in sift_cut hddnet hddnet-sfm; do
+  r=$(grep "^| scene | $m |" "$TMP/eth/results.md" | sed -n 3p)
+  awk -v e="$(cell "$r" 3)" -v x="$(cell "$r" 4)" -v v="$(cell "$r" 5)" -v p="$(cell "$r" 6)" \
+    -v t="$(cell "$r" 7)" 'BEGIN { s = e + x + (v ~ /^[0-9.]+$/ ? v : 0) + p
+      exit !(e > 0 && p > 0 && t - s < 0.051 && s - t < 0.051) }' || fail "eth $m: wall-time row '$r'"
+  [[ $m != sift_cut || "$(cell "$r" 8)" == 1.00 ]] || fail "eth sift_cut: ratio '$(cell "$r" 8)'"
+done
+grep -q '"total": [0-9]' "$TMP/eth/results.json" || fail "results.json lacks the total wall time"
 [[ -s "$TMP/eth/scene/hddnet/pictures/matches_most.png" ]] || fail "no match picture"
 
 # Every model is reported: one model of all 8 views, none outside it.
