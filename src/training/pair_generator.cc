@@ -138,6 +138,18 @@ void PairSet::Add(const TrainingPair& pair, int image) {
   illumination_only.push_back(pair.illumination_only ? 1 : 0);
 }
 
+void PairSet::Append(const PairSet& other, int image_offset) {
+  HDDNET_CHECK(other.crop_size == crop_size, "PairSet::Append: crops of ", other.crop_size,
+               " px into a set of ", crop_size, " px");
+  src.insert(src.end(), other.src.begin(), other.src.end());
+  dst.insert(dst.end(), other.dst.begin(), other.dst.end());
+  dst_to_src.insert(dst_to_src.end(), other.dst_to_src.begin(), other.dst_to_src.end());
+  src_to_dst.insert(src_to_dst.end(), other.src_to_dst.begin(), other.src_to_dst.end());
+  for (const int32_t k : other.image_index) image_index.push_back(k + image_offset);
+  illumination_only.insert(illumination_only.end(), other.illumination_only.begin(),
+                           other.illumination_only.end());
+}
+
 cv::Mat PairSet::Src(size_t i) const {
   return cv::Mat(crop_size, crop_size, CV_8UC1,
                  const_cast<uint8_t*>(src.data() + i * crop_size * crop_size));
@@ -431,9 +443,32 @@ bool GeneratePair(const cv::Mat& image, const PairGeneratorOptions& o, bool illu
 // ---------------------------------------------------------------------------
 // Dataset
 
-PairDataset GeneratePairDataset(const std::string& image_dir, const PairGeneratorOptions& options,
-                                bool verbose) {
-  options.Check();
+std::vector<ImageRoot> ParseImageRoots(const std::string& spec) {
+  std::vector<ImageRoot> roots;
+  std::stringstream in(spec);
+  for (std::string entry; std::getline(in, entry, ';');) {
+    ImageRoot root;
+    root.dir = Trim(entry);
+    // "@W" is a weight when W is digits (a folder's own '@' followed by a name stays).
+    const size_t at = root.dir.rfind('@');
+    const std::string w = at == std::string::npos ? "" : Trim(root.dir.substr(at + 1));
+    if (!w.empty() && w.find_first_not_of("0123456789") == std::string::npos) {
+      root.dir = Trim(root.dir.substr(0, at));
+      HDDNET_CHECK(w.size() < 4 && std::stoi(w) >= 1, "data.data_dir '", spec, "': weight '", w,
+                   "' of '", root.dir, "' is not an integer from 1 to 999");
+      root.weight = std::stoi(w);
+    }
+    HDDNET_CHECK(!root.dir.empty(), "data.data_dir '", spec, "' has an empty folder entry");
+    roots.push_back(root);
+  }
+  HDDNET_CHECK(!roots.empty(), "data.data_dir is empty");
+  return roots;
+}
+
+namespace {
+
+PairDataset GenerateFromFolder(const std::string& image_dir, const PairGeneratorOptions& options,
+                               bool verbose) {
   Timer timer;
   PairDataset ds;
   ds.image_files = ListImageFiles(image_dir);
@@ -487,6 +522,30 @@ PairDataset GeneratePairDataset(const std::string& image_dir, const PairGenerato
               << " validation pairs from " << n_used << " images of '" << image_dir << "' ("
               << rejected << " of " << attempted << " pairs rejected) in "
               << FormatDuration(timer.ElapsedSeconds()) << std::endl;
+  }
+  return ds;
+}
+
+}  // namespace
+
+PairDataset GeneratePairDataset(const std::string& image_dir, const PairGeneratorOptions& options,
+                                bool verbose) {
+  options.Check();
+  const std::vector<ImageRoot> roots = ParseImageRoots(image_dir);
+  if (roots.size() == 1 && roots[0].weight == 1) return GenerateFromFolder(roots[0].dir, options, verbose);
+  PairDataset ds;
+  ds.train.crop_size = ds.validation.crop_size = options.crop_size;
+  for (size_t k = 0; k < roots.size(); ++k) {
+    // Each folder its own split and generators; the first folder's are those it has alone.
+    PairGeneratorOptions o = options;
+    o.seed = options.seed + k;
+    o.pairs_per_image = options.pairs_per_image * roots[k].weight;
+    const PairDataset part = GenerateFromFolder(roots[k].dir, o, verbose);
+    const int offset = static_cast<int>(ds.image_files.size());
+    for (const auto& f : part.image_files)
+      ds.image_files.push_back((fs::path(roots[k].dir) / f).string());
+    ds.train.Append(part.train, offset);
+    ds.validation.Append(part.validation, offset);
   }
   return ds;
 }
@@ -641,16 +700,23 @@ CacheStatus ReadPairCache(const std::string& path, const std::string& expected_h
 }
 
 std::string PairCacheHeader(const std::string& image_dir, const PairGeneratorOptions& options) {
-  const std::vector<std::string> files = ListImageFiles(image_dir);
-  Fnv1a64 h;
-  for (const auto& f : files) {
-    std::error_code ec;
-    const auto size = fs::file_size(fs::path(image_dir) / f, ec);
-    h.Update(f);
-    h.Update(Msg(":", ec ? 0 : size, "\n"));
+  const std::vector<ImageRoot> roots = ParseImageRoots(image_dir);
+  std::string text = options.ToText();
+  for (const ImageRoot& root : roots) {
+    const std::vector<std::string> files = ListImageFiles(root.dir);
+    Fnv1a64 h;
+    for (const auto& f : files) {
+      std::error_code ec;
+      const auto size = fs::file_size(fs::path(root.dir) / f, ec);
+      h.Update(f);
+      h.Update(Msg(":", ec ? 0 : size, "\n"));
+    }
+    // One folder of weight 1: the header of the single-folder caches made before lists.
+    if (roots.size() > 1 || root.weight != 1)
+      text += Msg("image_root = ", root.dir, "\nimage_root_weight = ", root.weight, "\n");
+    text += Msg("num_images = ", files.size(), "\nimage_list_hash = ", h.HexDigest(), "\n");
   }
-  return Msg(options.ToText(), "num_images = ", files.size(), "\nimage_list_hash = ", h.HexDigest(),
-             "\n");
+  return text;
 }
 
 PairDataset LoadOrGeneratePairs(const std::string& image_dir, const PairGeneratorOptions& options,

@@ -103,13 +103,17 @@ struct PairSet {
   size_t size() const { return dst_to_src.size(); }
   bool empty() const { return dst_to_src.empty(); }
   void Add(const TrainingPair& pair, int image);
+  // Appends another set's pairs (same crop size), its image indices shifted by image_offset.
+  void Append(const PairSet& other, int image_offset);
   // Views onto the stored crops (no copy).
   cv::Mat Src(size_t i) const;
   cv::Mat Dst(size_t i) const;
 };
 
 struct PairDataset {
-  std::vector<std::string> image_files;  // sorted, relative to the image folder
+  // Sorted, relative to the image folder; with several folders, each folder's files in
+  // turn, named "<folder>/<file>".
+  std::vector<std::string> image_files;
   PairSet train, validation;
   bool from_cache = false;
 };
@@ -132,7 +136,22 @@ bool GeneratePair(const cv::Mat& image, const PairGeneratorOptions& options,
 // Textured-pixel fraction of a crop as used by the rejection test.
 double TexturedFraction(const cv::Mat& gray_u8, double texture_gradient);
 
-// Generates the whole dataset from a folder. Deterministic for a given seed, file list
+// One source of training images: a folder, and how many times pairs_per_image pairs each
+// of its training images gives (a weight, to balance a small source against a large one).
+struct ImageRoot {
+  std::string dir;
+  int weight = 1;
+};
+
+// The folders of `data.data_dir`: one folder, or several separated by ';', each optionally
+// followed by "@W" with an integer weight W >= 1 ("a;b@2"). Throws an Error naming the bad
+// entry (an empty one, a bad weight).
+std::vector<ImageRoot> ParseImageRoots(const std::string& spec);
+
+// Generates the whole dataset from a folder (or the folders of a ParseImageRoots list: each
+// folder is split into training and validation images on its own, with the same
+// val_fraction and max_images, so the validation pairs hold out images of every source;
+// the first folder's pairs are those it gives alone). Deterministic for a given seed, file list
 // and options (each image draws from its own seeded generator). Throws an Error naming
 // the file for an unreadable image, and when no pair at all could be generated.
 PairDataset GeneratePairDataset(const std::string& image_dir,
@@ -145,8 +164,9 @@ void WritePairCache(const std::string& path, const std::string& header_text,
                     const PairDataset& dataset);
 CacheStatus ReadPairCache(const std::string& path, const std::string& expected_header_text,
                           PairDataset* dataset);
-// The header text for a folder + options: options text and the image list's hash
-// (names and sizes), so a changed option or a changed folder regenerates.
+// The header text for a folder (or a ParseImageRoots list) + options: options text and
+// the image list's hash (names and sizes), so a changed option or a changed folder
+// regenerates.
 std::string PairCacheHeader(const std::string& image_dir, const PairGeneratorOptions& options);
 
 // Loads pairs from `cache_path` when it matches the folder and options, otherwise

@@ -29,7 +29,7 @@ struct TrainerOptions {
   std::string name = "hddnet";  // metadata "name" of the exported model
 
   // [data]
-  std::string data_dir;    // folder of natural images (also --data_dir)
+  std::string data_dir;    // folder(s) of natural images, "dir" or "a;b@2" (ParseImageRoots; --data_dir)
   std::string cache_path;  // pair cache; "" = <output_dir>/pairs.cache, "none" = off
   PairGeneratorOptions data;
   std::string training_data;  // metadata text; "" = derived from data_dir

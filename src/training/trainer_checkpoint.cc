@@ -18,13 +18,27 @@ namespace fs = std::filesystem;
 using torch::Tensor;
 using namespace trainer_internal;  // NOLINT: the helpers the trainer's files share
 
+namespace {
+
+// "train-imagenet-sample" for one folder; "a, b (x2)" for a weighted list.
+std::string SourceNames(const std::string& data_dir) {
+  std::string names;
+  for (const ImageRoot& r : ParseImageRoots(data_dir)) {
+    names += (names.empty() ? "" : ", ") + fs::path(r.dir).filename().string();
+    if (r.weight != 1) names += Msg(" (x", r.weight, ")");
+  }
+  return names;
+}
+
+}  // namespace
+
 std::map<std::string, std::string> Trainer::Impl::Metadata(double seconds) const {
   std::map<std::string, std::string> m;
   m["training_steps"] = std::to_string(step);
   m["training_data"] = !o.training_data.empty()
                            ? o.training_data
-                           : Msg("synthetic pairs from '", fs::path(o.data_dir).filename().string(),
-                                 "' (", data.train.size(), " training pairs)");
+                           : Msg("synthetic pairs from '", SourceNames(o.data_dir), "' (",
+                                 data.train.size(), " training pairs)");
   m["licence"] = o.licence;
   m["created"] = NowIso();
   m["name"] = o.name;

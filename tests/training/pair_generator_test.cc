@@ -5,6 +5,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -333,6 +334,53 @@ TEST(PairGenerator, DatasetIsSeededAndSplitByImage) {
   PairGeneratorOptions other = o;
   other.seed = 99;
   EXPECT_NE(GeneratePairDataset(dir, other).train.src, a.train.src);
+}
+
+TEST(PairGenerator, ParsesFolderListsWithWeights) {
+  auto roots = ParseImageRoots("a");
+  ASSERT_EQ(roots.size(), 1u);
+  EXPECT_EQ(roots[0].dir, "a");
+  EXPECT_EQ(roots[0].weight, 1);
+  roots = ParseImageRoots(" a/b ; c@3;/x/user@host/d");
+  ASSERT_EQ(roots.size(), 3u);
+  EXPECT_EQ(roots[0].dir, "a/b");
+  EXPECT_EQ(roots[1].dir, "c");
+  EXPECT_EQ(roots[1].weight, 3);
+  EXPECT_EQ(roots[2].dir, "/x/user@host/d");  // an '@' in a name is not a weight
+  EXPECT_EQ(roots[2].weight, 1);
+  for (const char* bad : {"", "a;;b", "a@0", "a@1000", "@2"}) {
+    SCOPED_TRACE(bad);
+    EXPECT_THROW(ParseImageRoots(bad), Error);
+  }
+}
+
+// Several folders: each is split on its own, so the validation pairs hold out images of
+// every source; the first folder's pairs are those it gives alone (a run that adds a
+// folder keeps its first folder's pairs), a weight multiplies a folder's training pairs.
+TEST(PairGenerator, FolderListSplitsEveryFolderAndKeepsTheFirstFoldersPairs) {
+  const std::string d1 = FolderOfImages("roots_a", 8), d2 = FolderOfImages("roots_b", 4);
+  const PairGeneratorOptions o = SmallOptions();
+  const PairDataset alone = GeneratePairDataset(d1, o);
+  const PairDataset both = GeneratePairDataset(d1 + ";" + d2 + "@2", o);
+  ASSERT_EQ(both.image_files.size(), 12u);
+  EXPECT_EQ(both.image_files[0], (fs::path(d1) / alone.image_files[0]).string());
+  EXPECT_EQ(both.image_files[8].rfind(d2, 0), 0u) << both.image_files[8];
+  EXPECT_EQ(both.train.size(), 12u + 3u * 2 * 2);   // 6 x 2, then 3 training images x 2 x 2
+  EXPECT_EQ(both.validation.size(), 2u + 1u);       // 2 validation images, then 1
+  const size_t n = alone.train.size() * 64 * 64;
+  EXPECT_TRUE(std::equal(alone.train.src.begin(), alone.train.src.end(), both.train.src.begin()));
+  EXPECT_GT(both.train.src.size(), n);
+  std::set<int> val_roots, train_roots;
+  for (int i : both.validation.image_index) val_roots.insert(i < 8 ? 0 : 1);
+  for (int i : both.train.image_index) train_roots.insert(i < 8 ? 0 : 1);
+  EXPECT_EQ(val_roots, (std::set<int>{0, 1}));
+  EXPECT_EQ(train_roots, (std::set<int>{0, 1}));
+  for (int ti : both.train.image_index)
+    for (int vi : both.validation.image_index) EXPECT_NE(ti, vi);
+  // A folder list has its own cache header; one folder keeps the header it always had.
+  EXPECT_EQ(PairCacheHeader(d1, o).find("image_root"), std::string::npos);
+  EXPECT_NE(PairCacheHeader(d1 + ";" + d2, o), PairCacheHeader(d1 + ";" + d2 + "@2", o));
+  EXPECT_THROW(GeneratePairDataset(d1 + ";" + TmpDir("roots_empty"), o), Error);
 }
 
 TEST(PairGenerator, CacheRoundTripsAndRegeneratesOnChange) {
