@@ -6,6 +6,8 @@
 #include <mutex>
 #include <vector>
 
+#include "util/isa_dispatch.h"
+
 namespace hddnet::nets {
 
 namespace {
@@ -45,10 +47,9 @@ Layout LayoutOf(const Tensor& x) {
 // accuracy over millions of elements.
 constexpr int64_t kBlock = 64;
 
-// The element kernels, each compiled for AVX-512, AVX2 and baseline x86-64 (picked at
-// load). A "row" is one channels-last pixel (C channels, per-channel constants); a "run"
-// is `n` consecutive NCHW elements of one channel (scalar constants).
-#define HDDNET_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+// The element kernels, each compiled for AVX-512, AVX2 and baseline x86-64
+// (HDDNET_ISA_DISPATCH). A "row" is one channels-last pixel (C channels, per-channel
+// constants); a "run" is `n` consecutive NCHW elements of one channel (scalar constants).
 
 // acc_s[c] += sum (x - k), acc_q[c] += sum (x - k)^2 over `rows` rows.
 template <typename T>
@@ -147,43 +148,41 @@ __attribute__((always_inline)) inline void GradInputRunT(const T* __restrict x, 
   }
 }
 
-// One clone set per element type; overloads, so the callers below pick by pointer type.
-#define HDDNET_KERNELS(T)                                                                            \
-  HDDNET_CLONES void StatsRows(const T* x, int64_t rows, int64_t c, const float* k, float* s, float* q) { \
-    StatsRowsT(x, rows, c, k, s, q);                                                                 \
-  }                                                                                                  \
-  HDDNET_CLONES void StatsRun(const T* x, int64_t n, float k, float* s, float* q) {                  \
-    StatsRunT(x, n, k, s, q);                                                                        \
-  }                                                                                                  \
-  HDDNET_CLONES void ForwardRows(const T* x, T* y, int64_t rows, int64_t c, const float* a,           \
-                                 const float* b, float lo) {                                         \
-    ForwardRowsT(x, y, rows, c, a, b, lo);                                                           \
-  }                                                                                                  \
-  HDDNET_CLONES void ForwardRun(const T* x, T* y, int64_t n, float a, float b, float lo) {           \
-    ForwardRunT(x, y, n, a, b, lo);                                                                  \
-  }                                                                                                  \
-  HDDNET_CLONES void GradSumsRows(const T* x, const T* g, int64_t rows, int64_t c, const float* a,    \
-                                  const float* b, const float* m, const float* is, float lo,         \
-                                  float* sg, float* sgx) {                                           \
-    GradSumsRowsT(x, g, rows, c, a, b, m, is, lo, sg, sgx);                                          \
-  }                                                                                                  \
-  HDDNET_CLONES void GradSumsRun(const T* x, const T* g, int64_t n, float a, float b, float m,        \
-                                 float is, float lo, float* sg, float* sgx) {                        \
-    GradSumsRunT(x, g, n, a, b, m, is, lo, sg, sgx);                                                 \
-  }                                                                                                  \
-  HDDNET_CLONES void GradInputRows(const T* x, const T* g, T* dx, int64_t rows, int64_t c,            \
-                                   const float* a, const float* b, const float* m, const float* is,  \
-                                   float lo, const float* kg, const float* kgx) {                    \
-    GradInputRowsT(x, g, dx, rows, c, a, b, m, is, lo, kg, kgx);                                     \
-  }                                                                                                  \
-  HDDNET_CLONES void GradInputRun(const T* x, const T* g, T* dx, int64_t n, float a, float b,         \
-                                  float m, float is, float lo, float kg, float kgx) {                \
-    GradInputRunT(x, g, dx, n, a, b, m, is, lo, kg, kgx);                                            \
-  }
+// One dispatched set per element type; overloads, so the callers below pick by pointer type.
+#define HDDNET_KERNELS(T)                                                                          \
+  HDDNET_ISA_DISPATCH(StatsRows, StatsRowsT,                                                       \
+                      (const T* x, int64_t rows, int64_t c, const float* k, float* s, float* q),   \
+                      (x, rows, c, k, s, q))                                                       \
+  HDDNET_ISA_DISPATCH(StatsRun, StatsRunT, (const T* x, int64_t n, float k, float* s, float* q),   \
+                      (x, n, k, s, q))                                                             \
+  HDDNET_ISA_DISPATCH(ForwardRows, ForwardRowsT,                                                   \
+                      (const T* x, T* y, int64_t rows, int64_t c, const float* a, const float* b,  \
+                       float lo),                                                                  \
+                      (x, y, rows, c, a, b, lo))                                                   \
+  HDDNET_ISA_DISPATCH(ForwardRun, ForwardRunT,                                                     \
+                      (const T* x, T* y, int64_t n, float a, float b, float lo),                   \
+                      (x, y, n, a, b, lo))                                                         \
+  HDDNET_ISA_DISPATCH(GradSumsRows, GradSumsRowsT,                                                 \
+                      (const T* x, const T* g, int64_t rows, int64_t c, const float* a,            \
+                       const float* b, const float* m, const float* is, float lo, float* sg,       \
+                       float* sgx),                                                                \
+                      (x, g, rows, c, a, b, m, is, lo, sg, sgx))                                   \
+  HDDNET_ISA_DISPATCH(GradSumsRun, GradSumsRunT,                                                   \
+                      (const T* x, const T* g, int64_t n, float a, float b, float m, float is,     \
+                       float lo, float* sg, float* sgx),                                           \
+                      (x, g, n, a, b, m, is, lo, sg, sgx))                                         \
+  HDDNET_ISA_DISPATCH(GradInputRows, GradInputRowsT,                                               \
+                      (const T* x, const T* g, T* dx, int64_t rows, int64_t c, const float* a,     \
+                       const float* b, const float* m, const float* is, float lo, const float* kg, \
+                       const float* kgx),                                                          \
+                      (x, g, dx, rows, c, a, b, m, is, lo, kg, kgx))                               \
+  HDDNET_ISA_DISPATCH(GradInputRun, GradInputRunT,                                                 \
+                      (const T* x, const T* g, T* dx, int64_t n, float a, float b, float m,        \
+                       float is, float lo, float kg, float kgx),                                   \
+                      (x, g, dx, n, a, b, m, is, lo, kg, kgx))
 HDDNET_KERNELS(float)
 HDDNET_KERNELS(uint16_t)
 #undef HDDNET_KERNELS
-#undef HDDNET_CLONES
 
 // Per-channel sums of two terms: rows(x_offset, rows, acc0, acc1) over channels-last
 // blocks of rows (threads split the rows), run(offset, n, channel, s0, s1) over NCHW runs

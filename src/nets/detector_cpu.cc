@@ -6,6 +6,9 @@
 #include <cmath>
 #include <vector>
 
+#include "util/isa_dispatch.h"
+
+// The element-wise loops below are compiled per instruction set (HDDNET_ISA_DISPATCH).
 namespace hddnet::nets {
 
 namespace {
@@ -18,18 +21,17 @@ int64_t Reflect(int64_t i, int64_t n) {
 
 // Adds row y's integral values to row y + 1's (rows `stride` apart) over [x0, x1), for
 // both integral images.
-__attribute__((target_clones("avx512f", "avx2", "default")))
-void AddRow(double* s, double* s2, int64_t x0, int64_t x1, int64_t stride) {
+__attribute__((always_inline)) inline void AddRowImpl(double* s, double* s2, int64_t x0, int64_t x1, int64_t stride) {
   for (int64_t x = x0; x < x1; ++x) {
     s[stride + x] += s[x];
     s2[stride + x] += s2[x];
   }
 }
+HDDNET_ISA_DISPATCH(AddRow, AddRowImpl, (double* s, double* s2, int64_t x0, int64_t x1, int64_t stride), (s, s2, x0, x1, stride))
 
 // One row of LocalNorm from the integral images' rows a, c (and a2, c2 of the squares)
 // above and below its windows.
-__attribute__((target_clones("avx512f", "avx2", "default")))
-void NormaliseRow(const double* a, const double* c, const double* a2, const double* c2,
+__attribute__((always_inline)) inline void NormaliseRowImpl(const double* a, const double* c, const double* a2, const double* c2,
                   const float* src, int64_t w, int k, double inv, double clip, float* dst) {
   for (int64_t xx = 0; xx < w; ++xx) {
     const double mean = (c[xx + k] - c[xx] - a[xx + k] + a[xx]) * inv;
@@ -40,6 +42,7 @@ void NormaliseRow(const double* a, const double* c, const double* a2, const doub
     dst[xx] = static_cast<float>(v);
   }
 }
+HDDNET_ISA_DISPATCH(NormaliseRow, NormaliseRowImpl, (const double* a, const double* c, const double* a2, const double* c2, const float* src, int64_t w, int k, double inv, double clip, float* dst), (a, c, a2, c2, src, w, k, inv, clip, dst))
 
 }  // namespace
 
@@ -108,14 +111,14 @@ namespace {
 
 // Sobel x and y of the rows up, mid, down at columns [1, w - 1), which have both
 // neighbours: no bounds checks, so the loop vectorises (the border uses SobelX / SobelY).
-__attribute__((target_clones("avx512f", "avx2", "default")))
-void SobelInterior(const float* up, const float* mid, const float* down, int64_t w, float* sx,
+__attribute__((always_inline)) inline void SobelInteriorImpl(const float* up, const float* mid, const float* down, int64_t w, float* sx,
                    float* sy) {
   for (int64_t x = 1; x + 1 < w; ++x) {
     sx[x] = (up[x + 1] - up[x - 1]) + 2 * (mid[x + 1] - mid[x - 1]) + (down[x + 1] - down[x - 1]);
     sy[x] = (down[x - 1] + 2 * down[x] + down[x + 1]) - (up[x - 1] + 2 * up[x] + up[x + 1]);
   }
 }
+HDDNET_ISA_DISPATCH(SobelInterior, SobelInteriorImpl, (const float* up, const float* mid, const float* down, int64_t w, float* sx, float* sy), (up, mid, down, w, sx, sy))
 
 // Row y of SobelX and SobelY of m into sx, sy.
 void SobelRow(const float* m, int64_t h, int64_t w, int64_t y, float* sx, float* sy) {
@@ -130,8 +133,7 @@ void SobelRow(const float* m, int64_t h, int64_t w, int64_t y, float* sx, float*
 
 // [dx, dx^2, dxx, dy, dy^2, dyy, dx*dy, dxx*dyy, dxy, dxy^2] at one row's n pixels; o: the
 // row in channel 0, channels n_plane apart.
-__attribute__((target_clones("avx512f", "avx2", "default")))
-void SobelProducts(const float* gx, const float* gy, const float* gxx, const float* gyy,
+__attribute__((always_inline)) inline void SobelProductsImpl(const float* gx, const float* gy, const float* gxx, const float* gyy,
                    const float* gxy, int64_t n, int64_t plane, float* o) {
   for (int64_t x = 0; x < n; ++x) {
     o[1 * plane + x] = gx[x] * gx[x];
@@ -144,16 +146,17 @@ void SobelProducts(const float* gx, const float* gy, const float* gxx, const flo
     o[9 * plane + x] = gxy[x] * gxy[x];
   }
 }
+HDDNET_ISA_DISPATCH(SobelProducts, SobelProductsImpl, (const float* gx, const float* gy, const float* gxx, const float* gyy, const float* gxy, int64_t n, int64_t plane, float* o), (gx, gy, gxx, gyy, gxy, n, plane, o))
 
 }  // namespace
 
 namespace {
 
 // dst[x] += c * src[x] over [x0, x1) (the blur's taps, vectorised).
-__attribute__((target_clones("avx512f", "avx2", "default")))
-void AddScaled(float* dst, const float* src, float c, int64_t x0, int64_t x1) {
+__attribute__((always_inline)) inline void AddScaledImpl(float* dst, const float* src, float c, int64_t x0, int64_t x1) {
   for (int64_t x = x0; x < x1; ++x) dst[x] += c * src[x];
 }
+HDDNET_ISA_DISPATCH(AddScaled, AddScaledImpl, (float* dst, const float* src, float c, int64_t x0, int64_t x1), (dst, src, c, x0, x1))
 
 }  // namespace
 
@@ -209,12 +212,12 @@ torch::Tensor SobelFeaturesCpu(const torch::Tensor& x_in) {
 
 namespace {
 
-// o[x] += c * s[x] for x in [x0, x1). Compiled for AVX-512, AVX2 and baseline x86-64;
-// the loader picks the best one (the project builds for generic x86-64).
-__attribute__((target_clones("avx512f", "avx2", "default")))
-void Axpy(float* o, const float* s, float c, int64_t x0, int64_t x1) {
+// o[x] += c * s[x] for x in [x0, x1), compiled per instruction set (the project builds
+// for generic x86-64).
+__attribute__((always_inline)) inline void AxpyImpl(float* o, const float* s, float c, int64_t x0, int64_t x1) {
   for (int64_t x = x0; x < x1; ++x) o[x] += c * s[x];
 }
+HDDNET_ISA_DISPATCH(Axpy, AxpyImpl, (float* o, const float* s, float c, int64_t x0, int64_t x1), (o, s, c, x0, x1))
 
 }  // namespace
 

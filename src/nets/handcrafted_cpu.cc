@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "util/cpu_isa.h"
+#include "util/isa_dispatch.h"
 #include "util/error.h"
 
 namespace hddnet::nets {
@@ -14,9 +15,8 @@ namespace hddnet::nets {
 namespace {
 
 // resp[k][x] = sum_{dy,dx} w[k][dy][dx] * in(y + dy - pad, x + dx - pad), zero outside.
-// Compiled for AVX-512, AVX2 and baseline x86-64; the loader picks the best one.
-__attribute__((target_clones("avx512f", "avx2", "default")))
-void FilterRow(const float* img, int64_t h, int64_t w, int64_t y, const float* filters, int nk,
+// Compiled for AVX-512, AVX2 and baseline x86-64, picked by HDDNET_MAX_ISA-capped level.
+__attribute__((always_inline)) inline void FilterRowImpl(const float* img, int64_t h, int64_t w, int64_t y, const float* filters, int nk,
                int ks, float* resp) {
   const int pad = ks / 2;
   std::fill(resp, resp + nk * w, 0.f);
@@ -37,6 +37,7 @@ void FilterRow(const float* img, int64_t h, int64_t w, int64_t y, const float* f
     }
   }
 }
+HDDNET_ISA_DISPATCH(FilterRow, FilterRowImpl, (const float* img, int64_t h, int64_t w, int64_t y, const float* filters, int nk, int ks, float* resp), (img, h, w, y, filters, nk, ks, resp))
 
 // The same responses, register-blocked for AVX-512: 8 filters x 32 pixels of
 // accumulators stay in registers over all taps, so each tap costs 2 loads and 16 FMAs
@@ -106,8 +107,7 @@ void FilterRowBlockedAvx2(const float* const* rows, const float* filters, int nk
 // Release pooling of one group (rows f_0..f_p-1, then the orthogonal o_0..o_p-1, stride
 // rs): the max over its rotations of f, o f and f^2, relu(max f) and relu(-min f). Loops
 // run along the row so that they vectorise; `tmp` holds the running min.
-__attribute__((target_clones("avx512f", "avx2", "default")))
-void PoolReleaseGroup(const float* resp, int p, int64_t rs, int64_t w, float* __restrict o_f,
+__attribute__((always_inline)) inline void PoolReleaseGroupImpl(const float* resp, int p, int64_t rs, int64_t w, float* __restrict o_f,
                       float* __restrict o_gf, float* __restrict o_f2, float* __restrict o_pos,
                       float* __restrict o_neg, float* __restrict tmp) {
   const float* f0 = resp;
@@ -134,10 +134,10 @@ void PoolReleaseGroup(const float* resp, int p, int64_t rs, int64_t w, float* __
     o_neg[x] = std::max(-tmp[x], 0.f);
   }
 }
+HDDNET_ISA_DISPATCH(PoolReleaseGroup, PoolReleaseGroupImpl, (const float* resp, int p, int64_t rs, int64_t w, float* __restrict o_f, float* __restrict o_gf, float* __restrict o_f2, float* __restrict o_pos, float* __restrict o_neg, float* __restrict tmp), (resp, p, rs, w, o_f, o_gf, o_f2, o_pos, o_neg, tmp))
 
 // Paper pooling: max and min over the n (cyclically neighbouring) response rows.
-__attribute__((target_clones("avx512f", "avx2", "default")))
-void PoolPaper(const float* const* src, int n, int64_t w, float* __restrict o_h, float* __restrict o_pos,
+__attribute__((always_inline)) inline void PoolPaperImpl(const float* const* src, int n, int64_t w, float* __restrict o_h, float* __restrict o_pos,
                float* __restrict o_neg, float* __restrict tmp) {
   for (int64_t x = 0; x < w; ++x) o_h[x] = tmp[x] = src[0][x];
   for (int i = 1; i < n; ++i) {
@@ -152,6 +152,7 @@ void PoolPaper(const float* const* src, int n, int64_t w, float* __restrict o_h,
     o_neg[x] = std::max(-tmp[x], 0.f);
   }
 }
+HDDNET_ISA_DISPATCH(PoolPaper, PoolPaperImpl, (const float* const* src, int n, int64_t w, float* __restrict o_h, float* __restrict o_pos, float* __restrict o_neg, float* __restrict tmp), (src, n, w, o_h, o_pos, o_neg, tmp))
 
 bool UseBlockedKernel(int nk, CpuIsa isa) {
   return (isa == CpuIsa::kAvx2 || isa == CpuIsa::kAvx512) && nk % kFilterBlock == 0;

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "util/error.h"
+#include "util/isa_dispatch.h"
 
 namespace hddnet::nets {
 
@@ -274,11 +275,11 @@ namespace {
 
 // dst = ((1 - t) * a + t * b) * scale + shift: the vertical half of a bilinear resize and
 // an inference batch-norm.
-__attribute__((target_clones("avx512f", "avx2", "default")))
-void BlendAffine(const float* a, const float* b, float t, float scale, float shift, int64_t n,
+__attribute__((always_inline)) inline void BlendAffineImpl(const float* a, const float* b, float t, float scale, float shift, int64_t n,
                  float* dst) {
   for (int64_t x = 0; x < n; ++x) dst[x] = ((1 - t) * a[x] + t * b[x]) * scale + shift;
 }
+HDDNET_ISA_DISPATCH(BlendAffine, BlendAffineImpl, (const float* a, const float* b, float t, float scale, float shift, int64_t n, float* dst), (a, b, t, scale, shift, n, dst))
 
 }  // namespace
 
