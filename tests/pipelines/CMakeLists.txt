@@ -5,3 +5,10 @@ add_test(NAME Pipelines.EthBenchmarkAndLocalisationRunEndToEnd
                  ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test_tmp/pipelines "${COLMAP_EXECUTABLE}")
 set_tests_properties(Pipelines.EthBenchmarkAndLocalisationRunEndToEnd PROPERTIES
                      TIMEOUT ${HDDNET_TEST_TIMEOUT} SKIP_RETURN_CODE 77)
+
+# The benchmark scripts run to the end on a tiny scene (not a timing test).
+add_test(NAME Pipelines.BenchScriptsRunEndToEnd
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/bench_scripts_test.sh ${CMAKE_BINARY_DIR}
+                 ${PROJECT_SOURCE_DIR})
+set_tests_properties(Pipelines.BenchScriptsRunEndToEnd PROPERTIES
+                     TIMEOUT ${HDDNET_TEST_TIMEOUT} SKIP_RETURN_CODE 77)
