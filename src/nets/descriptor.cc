@@ -238,7 +238,13 @@ torch::Tensor HybridDescriptorImpl::HandcraftedFeaturesGeneric(const torch::Tens
 
 torch::Tensor HybridDescriptorImpl::TrunkOn(const torch::Tensor& x) {
   torch::Tensor input;
-  {
+  if (!torch::GradMode::is_enabled() && !hc_bn_->is_training() && x.device().is_cpu() &&
+      x.scalar_type() == torch::kFloat32) {
+    RECORD_USER_SCOPE("hddnet::descriptor.handcrafted");
+    RecordFlops(2 * x.size(0) * x.size(2) * x.size(3) * filter_taps_);
+    const auto [scale, shift] = InferenceAffine(*hc_bn_);
+    input = HandcraftedTrunkInputCpu(x, filters_, config_, scale, shift);
+  } else {
     RECORD_USER_SCOPE("hddnet::descriptor.handcrafted");
     auto hc = BatchNormReluOwned(HandcraftedFeatures(x), *hc_bn_, /*relu=*/true);
     // Channels-last convolutions are 1.1-2x faster on this CPU (oneDNN's blocked layout).

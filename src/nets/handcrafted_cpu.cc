@@ -165,15 +165,25 @@ CpuIsa HandcraftedKernelIsa() {
   return CpuIsaAllowed(CpuIsa::kAvx2) ? CpuIsa::kAvx2 : CpuIsa::kGeneric;
 }
 
-torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x_in, const torch::Tensor& filters_in,
-                                     const DescriptorConfig& c, CpuIsa isa) {
+namespace {
+
+// The block's features of x: NCHW (affine null), or, with the affine (per-channel scale
+// and shift, then ReLU: an inference batch-norm), the trunk's input: channels-last
+// [x, relu(features * scale + shift)], written per row from a row buffer, without the
+// full-size NCHW features, their batch-norm pass and the transposing concatenation.
+torch::Tensor Handcrafted(const torch::Tensor& x_in, const torch::Tensor& filters_in,
+                          const DescriptorConfig& c, CpuIsa isa, const float* scale,
+                          const float* shift) {
   const auto x = x_in.contiguous();
   const auto filters = filters_in.contiguous();
   const int64_t b = x.size(0), h = x.size(2), w = x.size(3);
   const int nk = static_cast<int>(filters.size(0));
   const int ks = static_cast<int>(filters.size(2));
   const int out_c = c.NumHandcraftedChannels();
-  auto out = torch::empty({b, out_c, h, w}, x.options());
+  const bool fused = scale != nullptr;
+  auto out = fused ? torch::empty({b, out_c + 1, h, w},
+                                  x.options().memory_format(torch::MemoryFormat::ChannelsLast))
+                   : torch::empty({b, out_c, h, w}, x.options());
   const float* xp = x.data_ptr<float>();
   const float* fp = filters.data_ptr<float>();
   float* op = out.data_ptr<float>();
@@ -197,6 +207,7 @@ torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x_in, const torch::Ten
     std::vector<const float*> rows(ks);
     std::vector<float> scratch(w);
     std::vector<const float*> sources(c.pool_size);
+    std::vector<float> features(fused ? static_cast<size_t>(out_c) * w : 0);
     for (int64_t i = begin; i < end; ++i) {
       const int64_t bi = i / h, y = i % h;
       const float* img = xp + bi * h * w;
@@ -219,7 +230,9 @@ torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x_in, const torch::Ten
       } else {
         FilterRow(img, h, w, y, fp, nk, ks, resp.data());
       }
-      auto out_row = [&](int ch) { return op + ((bi * out_c + ch) * h + y) * w; };
+      auto out_row = [&](int ch) {
+        return fused ? features.data() + ch * w : op + ((bi * out_c + ch) * h + y) * w;
+      };
       if (release) {
         const int p = c.pool_size, groups = c.num_orientations / p;
         for (int g = 0; g < groups; ++g) {
@@ -237,9 +250,35 @@ torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x_in, const torch::Ten
                     out_row(k * 3 + 2), scratch.data());
         }
       }
+      if (fused) {
+        const int64_t pc = out_c + 1;
+        float* dst = op + (bi * h + y) * w * pc;
+        for (int64_t xx = 0; xx < w; ++xx, dst += pc) {
+          dst[0] = img[y * w + xx];
+          for (int ch = 0; ch < out_c; ++ch)
+            dst[1 + ch] = std::max(features[ch * w + xx] * scale[ch] + shift[ch], 0.f);
+        }
+      }
     }
   });
   return out;
+}
+
+}  // namespace
+
+torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x, const torch::Tensor& filters,
+                                     const DescriptorConfig& config, CpuIsa isa) {
+  return Handcrafted(x, filters, config, isa, nullptr, nullptr);
+}
+
+torch::Tensor HandcraftedTrunkInputCpu(const torch::Tensor& x, const torch::Tensor& filters,
+                                       const DescriptorConfig& config, const torch::Tensor& scale,
+                                       const torch::Tensor& shift, CpuIsa isa) {
+  const auto s = scale.to(torch::kFloat32).contiguous(), t = shift.to(torch::kFloat32).contiguous();
+  HDDNET_CHECK(s.numel() == config.NumHandcraftedChannels() && t.numel() == s.numel(),
+               "HandcraftedTrunkInputCpu: ", s.numel(), " scales for ",
+               config.NumHandcraftedChannels(), " channels");
+  return Handcrafted(x, filters, config, isa, s.data_ptr<float>(), t.data_ptr<float>());
 }
 
 }  // namespace hddnet::nets

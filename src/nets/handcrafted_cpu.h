@@ -22,4 +22,13 @@ torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x, const torch::Tensor
                                      const DescriptorConfig& config,
                                      CpuIsa isa = HandcraftedKernelIsa());
 
+// The descriptor trunk's input at inference: channels-last B x (1 + C) x H x W,
+// [x, relu(HandcraftedFeaturesCpu(x) * scale + shift)] (scale, shift: the block's
+// inference batch-norm, C values each), in one pass over the rows (the separate
+// batch-norm and the concatenation into channels-last cost as much as the filter bank).
+torch::Tensor HandcraftedTrunkInputCpu(const torch::Tensor& x, const torch::Tensor& filters,
+                                       const DescriptorConfig& config, const torch::Tensor& scale,
+                                       const torch::Tensor& shift,
+                                       CpuIsa isa = HandcraftedKernelIsa());
+
 }  // namespace hddnet::nets

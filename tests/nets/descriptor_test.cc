@@ -149,6 +149,32 @@ TEST(HandcraftedBlock, FusedCpuKernelEqualsTensorOps) {
   }
 }
 
+// The trunk's input as inference builds it in one pass: [x, relu(features * scale +
+// shift)], channels-last, for each kernel this CPU has.
+TEST(HandcraftedBlock, FusedTrunkInputEqualsBatchNormAndConcatenation) {
+  torch::NoGradGuard g;
+  for (const auto& cfg : {DescriptorConfig::Release(), DescriptorConfig::Paper()}) {
+    HybridDescriptor net(cfg);
+    const auto filters = net->named_buffers()["fixed_filters"];
+    const int c = cfg.NumHandcraftedChannels();
+    const auto scale = torch::rand({c}) + 0.5, shift = torch::randn({c}) * 0.1;
+    for (int w : {53, 130}) {
+      auto x = LocalNorm(torch::cat({testing::SmoothNoise(29, w, 21), testing::SmoothNoise(29, w, 22)}), 31, 6.0);
+      const auto hc = net->HandcraftedFeaturesGeneric(x);
+      const auto expected =
+          torch::cat({x, (hc * scale.view({1, -1, 1, 1}) + shift.view({1, -1, 1, 1})).relu()}, 1);
+      for (CpuIsa isa : {CpuIsa::kGeneric, CpuIsa::kAvx2, CpuIsa::kAvx512}) {
+        if (!CpuIsaAllowed(isa)) continue;
+        const auto got = HandcraftedTrunkInputCpu(x, filters, cfg, scale, shift, isa);
+        ASSERT_EQ(got.sizes(), expected.sizes());
+        EXPECT_TRUE(got.is_contiguous(torch::MemoryFormat::ChannelsLast));
+        EXPECT_LT((got - expected).abs().max().item<float>(), 1e-5)
+            << DescriptorVariantName(cfg.variant) << " w " << w << ", " << CpuIsaName(isa);
+      }
+    }
+  }
+}
+
 TEST(HybridDescriptor, OutputShapeForBothVariants) {
   torch::NoGradGuard g;
   for (const auto& cfg : {DescriptorConfig::Release(), DescriptorConfig::Paper()}) {
