@@ -160,10 +160,7 @@ bool UseBlockedKernel(int nk, CpuIsa isa) {
 
 }  // namespace
 
-CpuIsa HandcraftedKernelIsa() {
-  if (CpuIsaAllowed(CpuIsa::kAvx512)) return CpuIsa::kAvx512;
-  return CpuIsaAllowed(CpuIsa::kAvx2) ? CpuIsa::kAvx2 : CpuIsa::kGeneric;
-}
+CpuIsa HandcraftedKernelIsa() { return DispatchIsa(); }
 
 namespace {
 

@@ -150,10 +150,7 @@ SmallConvPacked Pack(const torch::Tensor& weight, const torch::Tensor& bias, boo
 
 }  // namespace
 
-CpuIsa SmallConvIsa() {
-  if (CpuIsaAllowed(CpuIsa::kAvx512)) return CpuIsa::kAvx512;
-  return CpuIsaAllowed(CpuIsa::kAvx2) ? CpuIsa::kAvx2 : CpuIsa::kGeneric;
-}
+CpuIsa SmallConvIsa() { return DispatchIsa(); }
 
 bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight) {
   static const bool kernels = SmallConvIsa() != CpuIsa::kGeneric;

@@ -532,7 +532,8 @@ PairDataset GeneratePairDataset(const std::string& image_dir, const PairGenerato
                                 bool verbose) {
   options.Check();
   const std::vector<ImageRoot> roots = ParseImageRoots(image_dir);
-  if (roots.size() == 1 && roots[0].weight == 1) return GenerateFromFolder(roots[0].dir, options, verbose);
+  if (roots.size() == 1 && roots[0].weight == 1)
+    return GenerateFromFolder(roots[0].dir, options, verbose);
   PairDataset ds;
   ds.train.crop_size = ds.validation.crop_size = options.crop_size;
   for (size_t k = 0; k < roots.size(); ++k) {
