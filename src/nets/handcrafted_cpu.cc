@@ -160,8 +160,6 @@ bool UseBlockedKernel(int nk, CpuIsa isa) {
 
 }  // namespace
 
-CpuIsa HandcraftedKernelIsa() { return DispatchIsa(); }
-
 namespace {
 
 // The block's features of x: NCHW (affine null), or, with the affine (per-channel scale

@@ -11,16 +11,13 @@
 
 namespace hddnet::nets {
 
-// The filter bank's register-blocked kernel in this process: avx512 or avx2 (MaxCpuIsa's,
-// capped by HDDNET_MAX_ISA), or generic (a plain loop the compiler vectorises).
-CpuIsa HandcraftedKernelIsa();
-
 // x: B x 1 x H x W float CPU; filters: as registered by HybridDescriptor (release:
 // [main x pool_size, orthogonal x pool_size] per group; paper: one per orientation).
-// isa: another level this process allows, for tests.
+// isa: the level of the filter bank's register-blocked kernel (avx512, avx2; generic: a
+// plain loop the compiler vectorises), another this process allows for tests.
 torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x, const torch::Tensor& filters,
                                      const DescriptorConfig& config,
-                                     CpuIsa isa = HandcraftedKernelIsa());
+                                     CpuIsa isa = KernelIsa());
 
 // The descriptor trunk's input at inference: channels-last B x (1 + C) x H x W,
 // [x, relu(HandcraftedFeaturesCpu(x) * scale + shift)] (scale, shift: the block's
@@ -29,6 +26,6 @@ torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x, const torch::Tensor
 torch::Tensor HandcraftedTrunkInputCpu(const torch::Tensor& x, const torch::Tensor& filters,
                                        const DescriptorConfig& config, const torch::Tensor& scale,
                                        const torch::Tensor& shift,
-                                       CpuIsa isa = HandcraftedKernelIsa());
+                                       CpuIsa isa = KernelIsa());
 
 }  // namespace hddnet::nets

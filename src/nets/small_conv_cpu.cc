@@ -148,19 +148,40 @@ SmallConvPacked Pack(const torch::Tensor& weight, const torch::Tensor& bias, boo
   return p;
 }
 
-}  // namespace
-
-CpuIsa SmallConvIsa() { return DispatchIsa(); }
-
-bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight) {
-  static const bool kernels = SmallConvIsa() != CpuIsa::kGeneric;
+// The input side of SmallConvSupported: kernels for this CPU, a float CPU B x C x H x W
+// tensor that needs no gradient.
+bool InputSupported(const torch::Tensor& x) {
+  static const bool kernels = KernelIsa() != CpuIsa::kGeneric;
   return kernels && x.device().is_cpu() && x.scalar_type() == torch::kFloat32 && x.dim() == 4 &&
-         !(torch::GradMode::is_enabled() && (x.requires_grad() || weight.requires_grad())) &&
-         weight.scalar_type() == torch::kFloat32 && weight.dim() == 4 &&
-         weight.size(1) == x.size(1) &&
+         !(torch::GradMode::is_enabled() && x.requires_grad());
+}
+
+// The weight side: float O x in_channels x k x k, O 1 or a multiple of kSmallConvOutBlock,
+// k odd and at most kSmallConvMaxKernel.
+bool WeightSupported(const torch::Tensor& weight, int64_t in_channels) {
+  return weight.scalar_type() == torch::kFloat32 && weight.dim() == 4 &&
+         weight.size(1) == in_channels &&
          (weight.size(0) == 1 || weight.size(0) % kSmallConvOutBlock == 0) &&
          weight.size(2) == weight.size(3) && weight.size(2) % 2 == 1 &&
          weight.size(2) <= kSmallConvMaxKernel;
+}
+
+// The layers' weights chain from in_channels, each a multiple of kSmallConvOutBlock outputs.
+bool ChainWeightsSupported(const std::vector<SmallConvLayer>& layers, int64_t in_channels) {
+  if (layers.empty()) return false;
+  for (const auto& l : layers) {
+    if (!WeightSupported(l.weight, in_channels) || l.weight.size(0) % kSmallConvOutBlock != 0)
+      return false;
+    in_channels = l.weight.size(0);
+  }
+  return true;
+}
+
+}  // namespace
+
+bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight) {
+  return InputSupported(x) && !(torch::GradMode::is_enabled() && weight.requires_grad()) &&
+         WeightSupported(weight, x.size(1));
 }
 
 torch::Tensor SmallConvCpu(const torch::Tensor& x, const torch::Tensor& weight,
@@ -174,34 +195,23 @@ torch::Tensor SmallConvCpu(const torch::Tensor& x, const torch::Tensor& weight,
 }
 
 bool SmallConvChainSupported(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers) {
-  if (layers.empty() || x.dim() != 4) return false;
-  // Shapes only: an empty tensor of each layer's input stands in for it.
-  auto in = x;
-  for (const auto& l : layers) {
-    if (!SmallConvSupported(in, l.weight) || l.weight.size(0) % kSmallConvOutBlock != 0)
-      return false;
-    in = torch::empty({0, l.weight.size(0), 0, 0}, x.options());
-  }
-  return true;
+  return InputSupported(x) && ChainWeightsSupported(layers, x.size(1)) &&
+         std::none_of(layers.begin(), layers.end(), [](const SmallConvLayer& l) {
+           return torch::GradMode::is_enabled() && l.weight.requires_grad();
+         });
 }
 
 SmallConvChain::SmallConvChain(const std::vector<SmallConvLayer>& layers) {
-  HDDNET_CHECK(!layers.empty(), "SmallConvChain: no layers");
-  for (size_t i = 0; i < layers.size(); ++i) {
-    const auto& wt = layers[i].weight;
-    HDDNET_CHECK(wt.dim() == 4 && wt.scalar_type() == torch::kFloat32 &&
-                     wt.size(0) % kSmallConvOutBlock == 0 && wt.size(2) == wt.size(3) &&
-                     wt.size(2) % 2 == 1 && wt.size(2) <= kSmallConvMaxKernel &&
-                     (i == 0 || wt.size(1) == layers[i - 1].weight.size(0)),
-                 "SmallConvChain: layer ", i, " is not a chain layer");
-    packed_.push_back(Pack(wt.detach(), layers[i].bias, layers[i].relu, kSmallConvOutBlock));
-  }
+  HDDNET_CHECK(!layers.empty() && ChainWeightsSupported(layers, layers[0].weight.size(1)),
+               "SmallConvChain: the layers are not a chain the kernel runs (O a multiple of ",
+               kSmallConvOutBlock, ", each taking the previous one's outputs, odd k <= ",
+               kSmallConvMaxKernel, ")");
+  for (const auto& l : layers)
+    packed_.push_back(Pack(l.weight.detach(), l.bias, l.relu, kSmallConvOutBlock));
 }
 
 bool SmallConvChain::Supports(const torch::Tensor& x) const {
-  // The first layer's shape stands for them all (the constructor checked the rest).
-  return SmallConvSupported(x, torch::empty({packed_[0].outs, packed_[0].c, packed_[0].k,
-                                             packed_[0].k}));
+  return InputSupported(x) && x.size(1) == packed_[0].c;  // the packed weights were checked
 }
 
 int64_t SmallConvChain::MacsPerPixel() const {

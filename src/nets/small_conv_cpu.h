@@ -20,10 +20,8 @@ inline constexpr int kSmallConvOutBlock = 8;
 // The widest kernel it takes (odd sizes 1 .. 7).
 inline constexpr int kSmallConvMaxKernel = 7;
 
-// The instruction set the kernels run with in this process: avx512 or avx2 (MaxCpuIsa's,
-// so HDDNET_MAX_ISA=avx2 runs the AVX2 kernel), or generic when neither (nothing is
-// supported). The functions below take another that this process allows, for tests.
-CpuIsa SmallConvIsa();
+// The functions below run at KernelIsa() (so HDDNET_MAX_ISA=avx2 runs the AVX2 kernel;
+// generic: nothing is supported), or at another level this process allows, for tests.
 
 // True when SmallConvCpu can run this layer here: this CPU has AVX2 and FMA, x is a float
 // CPU tensor B x C x H x W that needs no gradient, weight O x C x k x k float with O 1 or a
@@ -34,7 +32,7 @@ bool SmallConvSupported(const torch::Tensor& x, const torch::Tensor& weight);
 // float B x O x H x W. Requires SmallConvSupported(x, weight). One layer runs as a
 // one-layer chain (O a multiple of kSmallConvOutBlock) or as the head (O = 1).
 torch::Tensor SmallConvCpu(const torch::Tensor& x, const torch::Tensor& weight,
-                           const torch::Tensor& bias, bool relu, CpuIsa isa = SmallConvIsa());
+                           const torch::Tensor& bias, bool relu, CpuIsa isa = KernelIsa());
 
 // One layer of a chain: conv2d (stride 1, "same" zero padding), bias, optional ReLU.
 struct SmallConvLayer {
@@ -64,7 +62,7 @@ class SmallConvChain {
   // The chain's layers can run on x (its shape, type, gradient and this CPU).
   bool Supports(const torch::Tensor& x) const;
   // Requires Supports(x).
-  torch::Tensor Run(const torch::Tensor& x, CpuIsa isa = SmallConvIsa()) const;
+  torch::Tensor Run(const torch::Tensor& x, CpuIsa isa = KernelIsa()) const;
   // Multiply-adds per output pixel of the whole chain (for the FLOP counters).
   int64_t MacsPerPixel() const;
 
@@ -75,7 +73,7 @@ class SmallConvChain {
 bool SmallConvChainSupported(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers);
 // SmallConvChain(layers).Run(x).
 torch::Tensor SmallConvChainCpu(const torch::Tensor& x, const std::vector<SmallConvLayer>& layers,
-                                CpuIsa isa = SmallConvIsa());
+                                CpuIsa isa = KernelIsa());
 
 // The detector's head without its full-resolution map: the channels of `maps` (each
 // B x C_i x h_i x w_i float, resized bilinearly with align_corners to h x w as
@@ -88,6 +86,6 @@ bool SmallConvHeadSupported(const std::vector<torch::Tensor>& maps, const torch:
 torch::Tensor SmallConvHeadCpu(const std::vector<torch::Tensor>& maps, int64_t h, int64_t w,
                                const torch::Tensor& scale, const torch::Tensor& shift,
                                const torch::Tensor& weight, const torch::Tensor& bias, bool relu,
-                               CpuIsa isa = SmallConvIsa());
+                               CpuIsa isa = KernelIsa());
 
 }  // namespace hddnet::nets

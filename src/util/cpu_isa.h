@@ -31,6 +31,14 @@ CpuIsa CappedIsa(CpuIsa detected, const std::string& hddnet_max_isa);
 CpuIsa MaxCpuIsa();
 inline bool CpuIsaAllowed(CpuIsa isa) { return static_cast<int>(MaxCpuIsa()) >= static_cast<int>(isa); }
 
+// The level this project's own kernels run at: avx512, avx2 or generic (MaxCpuIsa() with
+// avx512_bf16 counted as avx512; read once). The kernels that take a level for tests
+// default to it.
+inline CpuIsa KernelIsa() {
+  static const CpuIsa isa = CpuIsaAllowed(CpuIsa::kAvx512) ? CpuIsa::kAvx512 : MaxCpuIsa();
+  return isa;
+}
+
 // oneDNN's own cap for this process: $ONEDNN_MAX_CPU_ISA, else $DNNL_MAX_CPU_ISA ("" = none).
 std::string OneDnnIsaCap();
 
