@@ -191,10 +191,18 @@ HybridDescriptorImpl::HybridDescriptorImpl(const DescriptorConfig& config) : con
   fusion_->push_back(ConvBlock(last));
 }
 
+namespace {
+
+// The hand-crafted block's FLOPs for the profile: 2 per non-zero filter tap and pixel (the
+// pooling's comparisons are not counted).
+void RecordHandcraftedFlops(const torch::Tensor& x, int64_t filter_taps) {
+  RecordFlops(2 * x.size(0) * x.size(2) * x.size(3) * filter_taps);
+}
+
+}  // namespace
+
 torch::Tensor HybridDescriptorImpl::HandcraftedFeatures(const torch::Tensor& x) {
-  // Its FLOPs for the profile: 2 per non-zero filter tap and pixel (the pooling's
-  // comparisons are not counted).
-  RecordFlops(2 * x.size(0) * x.size(2) * x.size(3) * filter_taps_);
+  RecordHandcraftedFlops(x, filter_taps_);
   if (x.device().is_cpu() && x.scalar_type() == torch::kFloat32 && !x.requires_grad())
     return HandcraftedFeaturesCpu(x, filters_, config_);
   return HandcraftedFeaturesGeneric(x);
@@ -238,20 +246,21 @@ torch::Tensor HybridDescriptorImpl::HandcraftedFeaturesGeneric(const torch::Tens
 
 torch::Tensor HybridDescriptorImpl::TrunkOn(const torch::Tensor& x) {
   torch::Tensor input;
-  if (!torch::GradMode::is_enabled() && !hc_bn_->is_training() && x.device().is_cpu() &&
-      x.scalar_type() == torch::kFloat32) {
+  {
     RECORD_USER_SCOPE("hddnet::descriptor.handcrafted");
-    RecordFlops(2 * x.size(0) * x.size(2) * x.size(3) * filter_taps_);
-    const auto [scale, shift] = InferenceAffine(*hc_bn_);
-    input = HandcraftedTrunkInputCpu(x, filters_, config_, scale, shift);
-  } else {
-    RECORD_USER_SCOPE("hddnet::descriptor.handcrafted");
-    auto hc = BatchNormReluOwned(HandcraftedFeatures(x), *hc_bn_, /*relu=*/true);
-    // Channels-last convolutions are 1.1-2x faster on this CPU (oneDNN's blocked layout).
-    // Concatenated straight into a channels-last tensor: no third full-size copy.
-    input = torch::empty({x.size(0), x.size(1) + hc.size(1), x.size(2), x.size(3)},
-                         hc.options().memory_format(torch::MemoryFormat::ChannelsLast));
-    torch::cat_out(input, {x, hc}, 1);
+    if (!torch::GradMode::is_enabled() && !hc_bn_->is_training() && x.device().is_cpu() &&
+        x.scalar_type() == torch::kFloat32) {
+      RecordHandcraftedFlops(x, filter_taps_);
+      const auto [scale, shift] = InferenceAffine(*hc_bn_);
+      input = HandcraftedTrunkInputCpu(x, filters_, config_, scale, shift);
+    } else {
+      auto hc = BatchNormReluOwned(HandcraftedFeatures(x), *hc_bn_, /*relu=*/true);
+      // Channels-last convolutions are 1.1-2x faster on this CPU (oneDNN's blocked layout).
+      // Concatenated straight into a channels-last tensor: no third full-size copy.
+      input = torch::empty({x.size(0), x.size(1) + hc.size(1), x.size(2), x.size(3)},
+                           hc.options().memory_format(torch::MemoryFormat::ChannelsLast));
+      torch::cat_out(input, {x, hc}, 1);
+    }
   }
   RECORD_USER_SCOPE("hddnet::descriptor.trunk");
   return trunk_->forward(input);
