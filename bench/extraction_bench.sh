@@ -26,28 +26,17 @@ FEATURES="${FEATURES:-2048}"
 ISAS="${ISAS:-native avx2}"
 WORK="$(mktemp -d)"
 trap 'rm -rf "$WORK"' EXIT
-MODEL_ARGS=()
-if [ -n "$MODEL" ]; then
-  MODEL_ARGS=(--HDDNetExtraction.model_path "$MODEL")
-elif [ ! -f models/hddnet_default.hddnet ]; then
-  "$HC" model_init --output_path "$WORK/untrained.hddnet" > /dev/null
-  MODEL_ARGS=(--HDDNetExtraction.model_path "$WORK/untrained.hddnet"
-              --HDDNetExtraction.allow_untrained_model 1)
-fi
-TIME() { /usr/bin/time -f "%e %M" -o "$WORK/time" "$@" > "$WORK/log" 2>&1 || { cat "$WORK/log"; exit 1; }; cat "$WORK/time"; }
+# shellcheck source=bench/common.sh
+source "$(dirname "$0")/common.sh"
+bench_model_args
 
 echo "| image size | round | method | ISA cap | s / image | peak RSS (MB) | time vs COLMAP SIFT |"
 echo "|---|---|---|---|---|---|---|"
 for SIZE in $SIZES; do
   W="${SIZE%x*}"; H="${SIZE#*x}"
   IMAGES="$WORK/$SIZE/images"
-  if [ -n "$FOLDER" ]; then
-    mkdir -p "$IMAGES"
-    find "$FOLDER" -maxdepth 1 -type f | sort | head -n "$N" | while read -r f; do cp "$f" "$IMAGES/"; done
-    SIZE="$(basename "$FOLDER")"
-  else
-    "$HC" generate_scene --output_path "$WORK/$SIZE" --num_images "$N" --width "$W" --height "$H" > /dev/null
-  fi
+  bench_images "$IMAGES" "$N" "$FOLDER" "$W" "$H"
+  [ -z "$FOLDER" ] || SIZE="$(basename "$FOLDER")"
   for ROUND in $(seq 1 "$ROUNDS"); do
     rm -f "$WORK"/*.db
     read -r SIFT_S SIFT_KB < <(TIME colmap feature_extractor --database_path "$WORK/sift.db" \

@@ -19,23 +19,15 @@ SIZE="${SIZE:-1600x1200}"
 PRESET="${PRESET:-fast}"
 WORK="$(mktemp -d)"
 trap 'rm -rf "$WORK"' EXIT
-MODEL_ARGS=()
-if [ ! -f models/hddnet_default.hddnet ]; then
-  "$HC" model_init --output_path "$WORK/untrained.hddnet" > /dev/null
-  MODEL_ARGS=(--HDDNetExtraction.model_path "$WORK/untrained.hddnet"
-              --HDDNetExtraction.allow_untrained_model 1)
-fi
+# shellcheck source=bench/common.sh
+source "$(dirname "$0")/common.sh"
+MODEL=""
+bench_model_args
 RUN() { "$@" > "$WORK/log" 2>&1 || { cat "$WORK/log"; exit 1; }; }
-TIME() { /usr/bin/time -f "%e %M" -o "$WORK/time" "$@" > "$WORK/log" 2>&1 || { cat "$WORK/log"; exit 1; }; cat "$WORK/time"; }
 COUNT() { sqlite3 "$1" "$2"; }
 
 IMAGES="$WORK/scene/images"
-if [ -n "$FOLDER" ]; then
-  mkdir -p "$IMAGES"
-  find "$FOLDER" -maxdepth 1 -type f | sort | head -n "$N" | while read -r f; do cp "$f" "$IMAGES/"; done
-else
-  RUN "$HC" generate_scene --output_path "$WORK/scene" --num_images "$N" --width "${SIZE%x*}" --height "${SIZE#*x}"
-fi
+bench_images "$IMAGES" "$N" "$FOLDER" "${SIZE%x*}" "${SIZE#*x}"
 N=$(find "$IMAGES" -maxdepth 1 -type f | wc -l)
 PAIRS=$((N * (N - 1) / 2))
 RUN colmap feature_extractor --database_path "$WORK/sift.db" --image_path "$IMAGES" \
