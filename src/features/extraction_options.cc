@@ -44,6 +44,10 @@ void HDDNetExtractionOptions::Check() const {
                "--HDDNetExtraction.precision must be auto, fp32 or bf16, got '", precision, "'");
   HDDNET_CHECK(!use_gpu || precision != "bf16",
                "--HDDNetExtraction.precision bf16 is for the CPU (use fp32 with use_gpu)");
+  HDDNET_CHECK(!use_gpu || !descriptor_int8,
+               "--HDDNetExtraction.descriptor_int8 is for the CPU (use 0 with use_gpu)");
+  HDDNET_CHECK(int8_clip > 0 && std::isfinite(int8_clip),
+               "--HDDNetExtraction.int8_clip must be a positive number, got ", int8_clip);
 }
 
 int HDDNetExtractionOptions::EffectiveNmsSize(int input_longer_side) const {
@@ -141,6 +145,8 @@ std::string HDDNetExtractionOptions::FeatureAffectingText() const {
        << ";min_score_ratio=" << min_score_ratio;
   // Resolved, and absent at fp32: databases written before the option existed resume.
   if (ResolvedPrecision() != "fp32") os << ";precision=" << ResolvedPrecision();
+  // Absent when off, for the same reason.
+  if (descriptor_int8) os << ";descriptor_int8=1;int8_clip=" << int8_clip;
   return os.str();
 }
 
@@ -157,7 +163,8 @@ std::string HDDNetExtractionOptions::SchemeText() const {
              ? " (" + subpixel_method + " " + std::to_string(subpixel_window) + ")"
              : "")
      << ", "
-     << ResolvedPrecision() << (precision == "auto" ? " (auto)" : "");
+     << ResolvedPrecision() << (precision == "auto" ? " (auto)" : "")
+     << (descriptor_int8 ? ", int8 descriptor" : "");
   return os.str();
 }
 

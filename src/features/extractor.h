@@ -53,6 +53,13 @@ struct HDDNetExtractionOptions {
   // AVX512-BF16 or AMX-BF16, else fp32. On Oxford-affine bf16 changed no group's MMA by
   // more than 0.001 (docs/extraction.md, "Extraction presets").
   std::string precision = "auto";
+  // The descriptor's convolutions in int8 (nets/quantized_conv.h), except the fusion's last
+  // (signed output), which keeps `precision`; activations quantized in [0, int8_clip]
+  // (they are batch-normalised: unit variance before the ReLU). Off by default until the
+  // whole suite is rerun with it; its accuracy and speed: docs/extraction.md, "int8
+  // descriptor".
+  bool descriptor_int8 = false;
+  double int8_clip = 8.0;
   // The precision "auto" resolves to on this machine ("fp32" or "bf16").
   std::string ResolvedPrecision() const;
   // The descriptor runs on horizontal strips of about this many pixels of a level (its

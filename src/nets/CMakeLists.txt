@@ -11,6 +11,7 @@ add_library(hddnet_nets STATIC
   layers.cc
   keynet.cc
   descriptor.cc
+  quantized_conv.cc
   handcrafted_cpu.cc
   detector_cpu.cc
   small_conv_cpu.cc

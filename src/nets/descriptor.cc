@@ -193,6 +193,19 @@ HybridDescriptorImpl::HybridDescriptorImpl(const DescriptorConfig& config) : con
 
 namespace {
 
+// torch::cat along the rows (dim 2). LibTorch 1.13 concatenates quantized tensors in
+// place only along the channels; along the rows it dequantizes and quantizes again
+// (0.23 s per 1600x1200 image), so int8 strips are joined as their integers.
+torch::Tensor CatRows(const std::vector<torch::Tensor>& parts) {
+  if (!parts.front().is_quantized()) return torch::cat(parts, 2);
+  std::vector<torch::Tensor> ints;
+  for (const auto& p : parts) ints.push_back(p.int_repr());
+  const auto& q = parts.front();
+  return at::_make_per_tensor_quantized_tensor(
+      torch::cat(ints, 2).contiguous(torch::MemoryFormat::ChannelsLast), q.q_scale(),
+      q.q_zero_point());
+}
+
 // The hand-crafted block's FLOPs for the profile: 2 per non-zero filter tap and pixel (the
 // pooling's comparisons are not counted).
 void RecordHandcraftedFlops(const torch::Tensor& x, int64_t filter_taps) {
@@ -245,14 +258,19 @@ torch::Tensor HybridDescriptorImpl::HandcraftedFeaturesGeneric(const torch::Tens
 }
 
 torch::Tensor HybridDescriptorImpl::TrunkOn(const torch::Tensor& x) {
+  const bool inference = !torch::GradMode::is_enabled() && !hc_bn_->is_training();
   torch::Tensor input;
   {
     RECORD_USER_SCOPE("hddnet::descriptor.handcrafted");
-    if (!torch::GradMode::is_enabled() && !hc_bn_->is_training() && x.device().is_cpu() &&
-        x.scalar_type() == torch::kFloat32) {
+    if (inference && x.device().is_cpu() && x.scalar_type() == torch::kFloat32) {
       RecordHandcraftedFlops(x, filter_taps_);
       const auto [scale, shift] = InferenceAffine(*hc_bn_);
-      input = HandcraftedTrunkInputCpu(x, filters_, config_, scale, shift);
+      if (qtrunk_) {
+        input = HandcraftedTrunkInputQuantizedCpu(x, filters_, config_, scale, shift,
+                                                  qtrunk_->scale());
+      } else {
+        input = HandcraftedTrunkInputCpu(x, filters_, config_, scale, shift);
+      }
     } else {
       auto hc = BatchNormReluOwned(HandcraftedFeatures(x), *hc_bn_, /*relu=*/true);
       // Channels-last convolutions are 1.1-2x faster on this CPU (oneDNN's blocked layout).
@@ -260,10 +278,37 @@ torch::Tensor HybridDescriptorImpl::TrunkOn(const torch::Tensor& x) {
       input = torch::empty({x.size(0), x.size(1) + hc.size(1), x.size(2), x.size(3)},
                            hc.options().memory_format(torch::MemoryFormat::ChannelsLast));
       torch::cat_out(input, {x, hc}, 1);
+      // The int8 trunk's input from the same values (any device but the fused kernel's).
+      if (qtrunk_ && inference) {
+        input = QuantizeNonNegative(
+            torch::cat({torch::relu(input.slice(1, 0, 1)), torch::relu(-input.slice(1, 0, 1)),
+                        input.slice(1, 1)}, 1),
+            qtrunk_->scale());
+      }
     }
   }
   RECORD_USER_SCOPE("hddnet::descriptor.trunk");
+  // int8: a quint8 map, which the levels' resize and concatenation keep (one scale).
+  if (qtrunk_ && inference) return qtrunk_->Run(input);
   return trunk_->forward(input);
+}
+
+void HybridDescriptorImpl::EnableInt8(double clip) {
+  std::vector<QuantizedConvLayer> trunk, fusion;
+  for (size_t i = 0; i < trunk_->size(); ++i)
+    trunk.push_back(QuantizedConvLayer::FromBlock(*trunk_[i]->as<ConvBlockImpl>()));
+  trunk[0] = SplitSignedFirstChannel(trunk[0]);
+  for (size_t i = 0; i + 1 < fusion_->size(); ++i)
+    fusion.push_back(QuantizedConvLayer::FromBlock(*fusion_[i]->as<ConvBlockImpl>()));
+  qtrunk_ = std::make_shared<QuantizedConvChain>(trunk, clip);
+  qfusion_ = std::make_shared<QuantizedConvChain>(fusion, clip);
+}
+
+torch::Tensor HybridDescriptorImpl::Fusion(const torch::Tensor& x) {
+  if (!x.is_quantized()) return fusion_->forward(x);
+  // int8: the ReLU layers in int8, the last (signed output) in float or bf16.
+  auto y = DequantizeNonNegative(qfusion_->Run(x));
+  return fusion_[fusion_->size() - 1]->as<ConvBlockImpl>()->forward(y);
 }
 
 torch::Tensor HybridDescriptorImpl::Level(const torch::Tensor& image, int level) {
@@ -292,7 +337,7 @@ torch::Tensor HybridDescriptorImpl::Level(const torch::Tensor& image, int level)
     const int64_t i0 = (r0 - a) / kStride, i1 = i0 + (r1 - r0 + kStride - 1) / kStride;
     parts.push_back(y.slice(2, i0, i1));
   }
-  return torch::cat(parts, 2);
+  return CatRows(parts);
 }
 
 torch::Tensor HybridDescriptorImpl::forward(const torch::Tensor& image) {
@@ -304,7 +349,7 @@ torch::Tensor HybridDescriptorImpl::forward(const torch::Tensor& image) {
   const int64_t max_rows =
       std::max<int64_t>(kFusionStripMinRows, strip_pixels_ / kFusionStripDivisor / std::max<int64_t>(w, 1));
   if (torch::GradMode::is_enabled() || strip_pixels_ <= 0 || h <= max_rows + 2 * kFusionStripHalo)
-    return fusion_->forward(torch::cat(levels, 1));
+    return Fusion(torch::cat(levels, 1));
   // Inference: the fusion on horizontal strips too. Its input, the levels' concatenation
   // (3 x 128 channels), and its activations would otherwise be ~0.4 GB at 1600x1200. Its
   // three 3x3 convolutions see 3 rows either side; the halo is larger, so strips equal the
@@ -318,7 +363,7 @@ torch::Tensor HybridDescriptorImpl::forward(const torch::Tensor& image) {
     const int64_t b = std::min(h, r1 + kFusionStripHalo);
     std::vector<torch::Tensor> strip;
     for (const auto& level : levels) strip.push_back(level.slice(2, a, b));
-    parts.push_back(fusion_->forward(torch::cat(strip, 1)).slice(2, r0 - a, r1 - a));
+    parts.push_back(Fusion(torch::cat(strip, 1)).slice(2, r0 - a, r1 - a));
   }
   return torch::cat(parts, 2);
 }

@@ -3,7 +3,10 @@
 // one definition used by inference and training.
 #include <torch/torch.h>
 
+#include <memory>
+
 #include "nets/model_config.h"
+#include "nets/quantized_conv.h"
 
 namespace hddnet::nets {
 
@@ -34,11 +37,21 @@ class HybridDescriptorImpl : public torch::nn::Module {
   // the 1/4-resolution map; 0 = whole levels. The extractor sets it
   // (HDDNetExtractionOptions::strip_pixels).
   void set_strip_pixels(int64_t pixels) { strip_pixels_ = pixels; }
+  // Inference with int8 convolutions (QuantizedConvChain) for the trunk and the fusion's
+  // ReLU layers: the trunk's input is quantized by the hand-crafted block's kernel (the
+  // signed image as two unsigned channels, HandcraftedTrunkInputQuantizedCpu), the levels'
+  // maps stay quint8 through their resize and concatenation, and the last fusion layer
+  // (signed output) runs in float or bf16. Call after FoldBatchNorm. clip: activations
+  // are quantized in [0, clip].
+  void EnableInt8(double clip);
+  bool int8() const { return qtrunk_ != nullptr; }
 
  private:
   torch::Tensor Level(const torch::Tensor& image, int level);
   // Hand-crafted block, concatenation with the image and trunk on a normalised level.
   torch::Tensor TrunkOn(const torch::Tensor& normalized_level);
+  // The fusion convolutions on the levels' concatenation.
+  torch::Tensor Fusion(const torch::Tensor& levels);
   static constexpr int64_t kStripMinRows = 64;
   static constexpr int64_t kStripHalo = 16;  // > the receptive-field radius, 3 + 11 px
   // The fusion's strips, in rows of the 1/4-resolution map: about strip_pixels_ / 8
@@ -54,6 +67,7 @@ class HybridDescriptorImpl : public torch::nn::Module {
   torch::nn::Sequential trunk_{nullptr};
   torch::nn::Sequential fusion_{nullptr};
   int64_t strip_pixels_ = 0;
+  std::shared_ptr<QuantizedConvChain> qtrunk_, qfusion_;
 };
 TORCH_MODULE(HybridDescriptor);
 

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <vector>
 
+#include "nets/quantized_conv.h"
 #include "util/cpu_isa.h"
 #include "util/isa_dispatch.h"
 #include "util/error.h"
@@ -166,9 +167,11 @@ namespace {
 // and shift, then ReLU: an inference batch-norm), the trunk's input: channels-last
 // [x, relu(features * scale + shift)], written per row from a row buffer, without the
 // full-size NCHW features, their batch-norm pass and the transposing concatenation.
+// With qscale > 0 as well, that input quantized for the int8 trunk: quint8
+// [relu(x), relu(-x), relu(features * scale + shift)] / qscale, rounded and saturated.
 torch::Tensor Handcrafted(const torch::Tensor& x_in, const torch::Tensor& filters_in,
                           const DescriptorConfig& c, CpuIsa isa, const float* scale,
-                          const float* shift) {
+                          const float* shift, double qscale = 0) {
   const auto x = x_in.contiguous();
   const auto filters = filters_in.contiguous();
   const int64_t b = x.size(0), h = x.size(2), w = x.size(3);
@@ -176,12 +179,22 @@ torch::Tensor Handcrafted(const torch::Tensor& x_in, const torch::Tensor& filter
   const int ks = static_cast<int>(filters.size(2));
   const int out_c = c.NumHandcraftedChannels();
   const bool fused = scale != nullptr;
-  auto out = fused ? torch::empty({b, out_c + 1, h, w},
-                                  x.options().memory_format(torch::MemoryFormat::ChannelsLast))
-                   : torch::empty({b, out_c, h, w}, x.options());
+  const bool quantized = fused && qscale > 0;
+  torch::Tensor out;
+  if (quantized) {
+    out = at::_empty_affine_quantized({b, out_c + 2, h, w}, x.options().dtype(torch::kQUInt8),
+                                      qscale, 0, torch::MemoryFormat::ChannelsLast);
+  } else if (fused) {
+    out = torch::empty({b, out_c + 1, h, w},
+                       x.options().memory_format(torch::MemoryFormat::ChannelsLast));
+  } else {
+    out = torch::empty({b, out_c, h, w}, x.options());
+  }
   const float* xp = x.data_ptr<float>();
   const float* fp = filters.data_ptr<float>();
-  float* op = out.data_ptr<float>();
+  float* op = quantized ? nullptr : out.data_ptr<float>();
+  auto* qp = quantized ? reinterpret_cast<uint8_t*>(out.data_ptr()) : nullptr;
+  const float qinv = quantized ? static_cast<float>(1.0 / qscale) : 0.f;
   const bool release = c.variant == DescriptorVariant::kRelease;
   HDDNET_CHECK(CpuIsaAllowed(isa), "HandcraftedFeaturesCpu: instruction set '", CpuIsaName(isa),
                "' is not available here");
@@ -203,6 +216,7 @@ torch::Tensor Handcrafted(const torch::Tensor& x_in, const torch::Tensor& filter
     std::vector<float> scratch(w);
     std::vector<const float*> sources(c.pool_size);
     std::vector<float> features(fused ? static_cast<size_t>(out_c) * w : 0);
+    std::vector<float> qrow(quantized ? static_cast<size_t>(out_c + 2) * w : 0);
     for (int64_t i = begin; i < end; ++i) {
       const int64_t bi = i / h, y = i % h;
       const float* img = xp + bi * h * w;
@@ -245,7 +259,20 @@ torch::Tensor Handcrafted(const torch::Tensor& x_in, const torch::Tensor& filter
                     out_row(k * 3 + 2), scratch.data());
         }
       }
-      if (fused) {
+      if (quantized) {
+        // The row in float first, then quantized in one linear pass that vectorises
+        // (quantizing while transposing did not: 2.6x the block's time). The ReLUs are
+        // the quantization's saturation at 0.
+        const int64_t pc = out_c + 2;
+        float* row = qrow.data();
+        for (int64_t xx = 0; xx < w; ++xx, row += pc) {
+          const float v = img[y * w + xx];
+          row[0] = v;
+          row[1] = -v;
+          for (int ch = 0; ch < out_c; ++ch) row[2 + ch] = features[ch * w + xx] * scale[ch] + shift[ch];
+        }
+        QuantizeRowNonNegative(qrow.data(), w * pc, qinv, qp + (bi * h + y) * w * pc);
+      } else if (fused) {
         const int64_t pc = out_c + 1;
         float* dst = op + (bi * h + y) * w * pc;
         for (int64_t xx = 0; xx < w; ++xx, dst += pc) {
@@ -266,14 +293,35 @@ torch::Tensor HandcraftedFeaturesCpu(const torch::Tensor& x, const torch::Tensor
   return Handcrafted(x, filters, config, isa, nullptr, nullptr);
 }
 
+namespace {
+
+// The trunk's input, float (qscale 0) or quantized.
+torch::Tensor TrunkInput(const torch::Tensor& x, const torch::Tensor& filters,
+                         const DescriptorConfig& config, const torch::Tensor& scale,
+                         const torch::Tensor& shift, double qscale, CpuIsa isa) {
+  const auto s = scale.to(torch::kFloat32).contiguous(), t = shift.to(torch::kFloat32).contiguous();
+  HDDNET_CHECK(s.numel() == config.NumHandcraftedChannels() && t.numel() == s.numel(),
+               "the descriptor trunk's input: ", s.numel(), " batch-norm scales for ",
+               config.NumHandcraftedChannels(), " channels");
+  return Handcrafted(x, filters, config, isa, s.data_ptr<float>(), t.data_ptr<float>(), qscale);
+}
+
+}  // namespace
+
 torch::Tensor HandcraftedTrunkInputCpu(const torch::Tensor& x, const torch::Tensor& filters,
                                        const DescriptorConfig& config, const torch::Tensor& scale,
                                        const torch::Tensor& shift, CpuIsa isa) {
-  const auto s = scale.to(torch::kFloat32).contiguous(), t = shift.to(torch::kFloat32).contiguous();
-  HDDNET_CHECK(s.numel() == config.NumHandcraftedChannels() && t.numel() == s.numel(),
-               "HandcraftedTrunkInputCpu: ", s.numel(), " scales for ",
-               config.NumHandcraftedChannels(), " channels");
-  return Handcrafted(x, filters, config, isa, s.data_ptr<float>(), t.data_ptr<float>());
+  return TrunkInput(x, filters, config, scale, shift, 0.0, isa);
+}
+
+torch::Tensor HandcraftedTrunkInputQuantizedCpu(const torch::Tensor& x,
+                                                const torch::Tensor& filters,
+                                                const DescriptorConfig& config,
+                                                const torch::Tensor& scale,
+                                                const torch::Tensor& shift, double qscale,
+                                                CpuIsa isa) {
+  HDDNET_CHECK(qscale > 0, "HandcraftedTrunkInputQuantizedCpu: the scale must be positive");
+  return TrunkInput(x, filters, config, scale, shift, qscale, isa);
 }
 
 }  // namespace hddnet::nets

@@ -28,4 +28,15 @@ torch::Tensor HandcraftedTrunkInputCpu(const torch::Tensor& x, const torch::Tens
                                        const torch::Tensor& shift,
                                        CpuIsa isa = KernelIsa());
 
+// The same input for the int8 trunk (nets/quantized_conv.h): quint8 at qscale, channels-last
+// B x (2 + C) x H x W, [relu(x), relu(-x), relu(features * scale + shift)]: the signed image
+// as two unsigned channels (the trunk's first weights are split to match,
+// SplitSignedFirstChannel), so that every channel has zero point 0.
+torch::Tensor HandcraftedTrunkInputQuantizedCpu(const torch::Tensor& x,
+                                                const torch::Tensor& filters,
+                                                const DescriptorConfig& config,
+                                                const torch::Tensor& scale,
+                                                const torch::Tensor& shift, double qscale,
+                                                CpuIsa isa = KernelIsa());
+
 }  // namespace hddnet::nets

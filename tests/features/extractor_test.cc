@@ -629,6 +629,43 @@ TEST(Extractor, HalfSizeCopyHasNoOffsetOnAnyLevel) {
   EXPECT_GE(levels_checked, 3);
 }
 
+// The int8 descriptor (the shipped model, a textured image): the detector is untouched, so
+// the same keypoints; the descriptors follow the float ones; the option is recorded with
+// the features (a database extracted in float does not resume in int8, nor the reverse).
+TEST(Extractor, Int8DescriptorFollowsFloat) {
+  const std::string model = FindDefaultModelFile(nets::kDefaultModelFileName);
+  if (model.empty()) GTEST_SKIP() << "no shipped model";
+  cv::Mat bgr = synth::MakeTexture(640, 480, 5), gray8, img;
+  cv::cvtColor(bgr, gray8, cv::COLOR_BGR2GRAY);
+  gray8.convertTo(img, CV_32F, 1.0 / 255);
+  HDDNetExtractionOptions o;
+  o.model_path = model;
+  o.num_threads = 2;
+  o.max_num_features = 1000;
+  o.precision = "fp32";
+  FeatureKeypoints kf, kq;
+  FeatureDescriptors df, dq;
+  FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &kf, &df);
+  const std::string float_text = o.FeatureAffectingText();
+  o.descriptor_int8 = true;
+  FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &kq, &dq);
+  ASSERT_GT(kf.size(), 500u);
+  ASSERT_EQ(kf.size(), kq.size());
+  for (size_t i = 0; i < kf.size(); ++i) {
+    EXPECT_EQ(kf[i].x, kq[i].x);
+    EXPECT_EQ(kf[i].y, kq[i].y);
+  }
+  // Unit rows: the dot product is the cosine.
+  const Eigen::VectorXf cos = (df.array() * dq.array()).rowwise().sum();
+  std::cout << "int8 against float, cosine: mean " << cos.mean() << ", min " << cos.minCoeff() << "\n";
+  EXPECT_GT(cos.mean(), 0.99f);
+  EXPECT_GT(cos.minCoeff(), 0.9f);
+  EXPECT_EQ(float_text.find("int8"), std::string::npos);
+  EXPECT_NE(o.FeatureAffectingText().find("descriptor_int8=1;int8_clip=8"), std::string::npos);
+  o.int8_clip = 0;
+  EXPECT_THROW(o.Check(), Error);
+}
+
 TEST(ExtractionOptions, CheckNamesTheOption) {
   HDDNetExtractionOptions o;
   o.nms_size = 4;

@@ -5,6 +5,7 @@ hddnet_add_test(nets_test
   descriptor_test.cc
   hddnet_test.cc
   small_conv_cpu_test.cc
+  quantized_conv_test.cc
   model_file_test.cc
   LIBS hddnet_nets)
 

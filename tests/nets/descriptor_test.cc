@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "nets/keynet.h"
+#include "nets/quantized_conv.h"
 #include "test_images.h"
 
 namespace hddnet::nets {
@@ -169,6 +170,15 @@ TEST(HandcraftedBlock, FusedTrunkInputEqualsBatchNormAndConcatenation) {
         ASSERT_EQ(got.sizes(), expected.sizes());
         EXPECT_TRUE(got.is_contiguous(torch::MemoryFormat::ChannelsLast));
         EXPECT_LT((got - expected).abs().max().item<float>(), 1e-5)
+            << DescriptorVariantName(cfg.variant) << " w " << w << ", " << CpuIsaName(isa);
+        // The int8 trunk's input: the same values, the image split by sign, quantized.
+        const double qscale = 8.0 / 255;
+        const auto q = HandcraftedTrunkInputQuantizedCpu(x, filters, cfg, scale, shift, qscale, isa);
+        const auto split = torch::cat({expected.slice(1, 0, 1).relu(),
+                                       (-expected.slice(1, 0, 1)).relu(), expected.slice(1, 1)}, 1);
+        ASSERT_EQ(q.sizes(), split.sizes());
+        EXPECT_TRUE(q.is_contiguous(torch::MemoryFormat::ChannelsLast));
+        EXPECT_TRUE(torch::equal(q.int_repr(), QuantizeNonNegative(split, qscale).int_repr()))
             << DescriptorVariantName(cfg.variant) << " w " << w << ", " << CpuIsaName(isa);
       }
     }
