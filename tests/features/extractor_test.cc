@@ -50,6 +50,14 @@ HDDNetExtractionOptions TestOptions() {
   return o;
 }
 
+// The same keypoint positions, in the same order (sizes checked by the caller).
+void ExpectSamePositions(const FeatureKeypoints& a, const FeatureKeypoints& b) {
+  for (size_t i = 0; i < std::min(a.size(), b.size()); ++i) {
+    EXPECT_EQ(a[i].x, b[i].x) << i;
+    EXPECT_EQ(a[i].y, b[i].y) << i;
+  }
+}
+
 const FeatureKeypoint* Nearest(const FeatureKeypoints& kps, double x, double y) {
   const FeatureKeypoint* best = nullptr;
   double bd = 1e9;
@@ -213,10 +221,7 @@ TEST(Extractor, StripsGiveTheFeaturesOfWholeLevels) {
   FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &strip_k, &strip_d);
   ASSERT_GT(whole_k.size(), 3u);
   ASSERT_EQ(whole_k.size(), strip_k.size());
-  for (size_t i = 0; i < whole_k.size(); ++i) {
-    EXPECT_EQ(whole_k[i].x, strip_k[i].x);
-    EXPECT_EQ(whole_k[i].y, strip_k[i].y);
-  }
+  ExpectSamePositions(whole_k, strip_k);
   EXPECT_LT((whole_d - strip_d).cwiseAbs().maxCoeff(), 1e-5);
   o.strip_pixels = -1;
   EXPECT_THROW(o.Check(), Error);
@@ -651,10 +656,7 @@ TEST(Extractor, Int8DescriptorFollowsFloat) {
   FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &kq, &dq);
   ASSERT_GT(kf.size(), 500u);
   ASSERT_EQ(kf.size(), kq.size());
-  for (size_t i = 0; i < kf.size(); ++i) {
-    EXPECT_EQ(kf[i].x, kq[i].x);
-    EXPECT_EQ(kf[i].y, kq[i].y);
-  }
+  ExpectSamePositions(kf, kq);
   // Unit rows: the dot product is the cosine.
   const Eigen::VectorXf cos = (df.array() * dq.array()).rowwise().sum();
   std::cout << "int8 against float, cosine: mean " << cos.mean() << ", min " << cos.minCoeff() << "\n";
