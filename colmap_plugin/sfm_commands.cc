@@ -109,6 +109,12 @@ int RunModelAnalyzerCommand(int argc, char** argv) {
                 << 100 * e.median_relative_position_error << " % of the scene size "
                 << e.scene_size << ")\n"
                 << "Median rotation error: " << e.median_rotation_error_deg << " deg\n";
+      if (!e.turned_in_image_plane.empty()) {
+        std::cout << "Ground truth that matches its image only turned by 180 deg in the image "
+                     "plane, compared turned (" << e.turned_in_image_plane.size() << "):";
+        for (const std::string& n : e.turned_in_image_plane) std::cout << " " << n;
+        std::cout << "\n";
+      }
       json += ",\n  \"pose_errors\": " + PoseErrorsToJson(e, 4);
       // Image by image: the self-calibrated camera beside the pose errors.
       const std::vector<ImageCameraErrors> cams = PerImageCameras(*model, &e);

@@ -50,34 +50,77 @@ double RotationAngleDeg(const Eigen::Matrix3d& R) {
   return 2 * std::atan2(q.vec().norm(), std::abs(q.w())) * 180.0 / M_PI;
 }
 
-PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& ground_truth) {
-  PoseErrors e;
-  e.num_ground_truth = static_cast<int>(ground_truth.size());
-  std::vector<std::string> names;
-  for (const auto& [name, pose] : estimated) {
-    if (ground_truth.count(name)) names.push_back(name);
-  }
-  e.num_compared = static_cast<int>(names.size());
-  HDDNET_CHECK(names.size() >= 3, "pose error needs at least 3 registered images with ground "
-               "truth, got ", names.size());
-  for (const auto& a : ground_truth)
-    for (const auto& b : ground_truth)
-      e.scene_size = std::max(e.scene_size, (a.second.Center() - b.second.Center()).norm());
-  Eigen::Matrix3Xd src(3, names.size()), dst(3, names.size());
-  for (size_t i = 0; i < names.size(); ++i) {
-    src.col(i) = estimated.at(names[i]).Center();
-    dst.col(i) = ground_truth.at(names[i]).Center();
-  }
-  // Rotation from the camera orientations (chordal mean of R_gt^T R_est), not from the
-  // centres: cameras on an arc or a line leave the rotation about it undetermined by the
-  // centres, and a small centre error would then tilt every camera.
+namespace {
+
+// The alignment's rotation: the chordal mean of R_gt^T R_est over the images, not a fit to
+// the centres: cameras on an arc or a line leave the rotation about it undetermined by the
+// centres, and a small centre error would then tilt every camera.
+Eigen::Matrix3d MeanAlignmentRotation(const std::vector<std::string>& names,
+                                      const NamedPoses& estimated,
+                                      const NamedPoses& ground_truth) {
   Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
   for (const auto& n : names) sum += ground_truth.at(n).R.transpose() * estimated.at(n).R;
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(sum, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
   if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0) D(2, 2) = -1;
+  return svd.matrixU() * D * svd.matrixV().transpose();
+}
+
+// sim maps the estimated world to the true one (X_gt = s R_a X_est + t_a), so the
+// estimated camera's rotation in the true world is R_est * R_a^T; this is the rotation
+// from the true camera's frame to the estimated one's.
+Eigen::Matrix3d CameraFrameError(const CameraPose& est, const CameraPose& gt,
+                                 const Eigen::Matrix3d& R_align) {
+  return est.R * R_align.transpose() * gt.R.transpose();
+}
+
+}  // namespace
+
+CameraPose TurnedInImagePlane(const CameraPose& pose) {
+  const Eigen::Matrix3d F = Eigen::Vector3d(-1, -1, 1).asDiagonal();
+  CameraPose out;
+  out.R = F * pose.R;
+  out.t = F * pose.t;  // the centre -R^T t stays
+  return out;
+}
+
+PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& ground_truth_in) {
+  PoseErrors e;
+  e.num_ground_truth = static_cast<int>(ground_truth_in.size());
+  std::vector<std::string> names;
+  for (const auto& [name, pose] : estimated) {
+    if (ground_truth_in.count(name)) names.push_back(name);
+  }
+  e.num_compared = static_cast<int>(names.size());
+  HDDNET_CHECK(names.size() >= 3, "pose error needs at least 3 registered images with ground "
+               "truth, got ", names.size());
+  for (const auto& a : ground_truth_in)
+    for (const auto& b : ground_truth_in)
+      e.scene_size = std::max(e.scene_size, (a.second.Center() - b.second.Center()).norm());
+  // Ground truth that matches its image only after a half turn about the optical axis
+  // (Middlebury's gantry views (lat, lon) and (-lat, 180 + lon) are the same image turned by
+  // 180 degrees; a copy whose images were turned upright without their cameras has that slip
+  // for every such view) is compared turned, and named, so the slip does not read as a
+  // 180-degree error. Pixels fix an image's orientation, so an estimate is never upside down.
+  NamedPoses ground_truth = ground_truth_in;
+  {
+    const Eigen::Matrix3d R_a = MeanAlignmentRotation(names, estimated, ground_truth);
+    const Eigen::Matrix3d F = Eigen::Vector3d(-1, -1, 1).asDiagonal();
+    for (const auto& n : names) {
+      const Eigen::Matrix3d E = CameraFrameError(estimated.at(n), ground_truth.at(n), R_a);
+      if (RotationAngleDeg(F * E) < kHalfTurnToleranceDeg) {
+        ground_truth[n] = TurnedInImagePlane(ground_truth.at(n));
+        e.turned_in_image_plane.push_back(n);
+      }
+    }
+  }
+  Eigen::Matrix3Xd src(3, names.size()), dst(3, names.size());
+  for (size_t i = 0; i < names.size(); ++i) {
+    src.col(i) = estimated.at(names[i]).Center();
+    dst.col(i) = ground_truth.at(names[i]).Center();
+  }
   Similarity3 sim;
-  sim.R = svd.matrixU() * D * svd.matrixV().transpose();
+  sim.R = MeanAlignmentRotation(names, estimated, ground_truth);
   // Scale and translation: least squares over the centres given that rotation.
   const Eigen::Vector3d mu_s = src.rowwise().mean(), mu_d = dst.rowwise().mean();
   const Eigen::Matrix3Xd rs = sim.R * (src.colwise() - mu_s);
@@ -88,10 +131,8 @@ PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& grou
   std::vector<double> pos, rot;
   for (size_t i = 0; i < names.size(); ++i) {
     const double p = (sim.Apply(src.col(i)) - dst.col(i)).norm();
-    // sim maps the estimated world to the true one (X_gt = s R_a X_est + t_a), so the
-    // estimated camera's rotation in the true world is R_est * R_a^T.
-    const Eigen::Matrix3d R_aligned = estimated.at(names[i]).R * sim.R.transpose();
-    const double r = RotationAngleDeg(R_aligned * ground_truth.at(names[i]).R.transpose());
+    const double r = RotationAngleDeg(
+        CameraFrameError(estimated.at(names[i]), ground_truth.at(names[i]), sim.R));
     e.position_errors[names[i]] = p;
     e.rotation_errors_deg[names[i]] = r;
     pos.push_back(p);
@@ -270,7 +311,10 @@ std::string PoseErrorsToJson(const PoseErrors& e, int indent) {
     << pad << "\"median_relative_position_error\": " << e.median_relative_position_error << ",\n"
     << pad << "\"median_rotation_error_deg\": " << e.median_rotation_error_deg << ",\n"
     << pad << "\"max_rotation_error_deg\": " << e.max_rotation_error_deg << ",\n"
-    << pad << "\"per_image\": {";
+    << pad << "\"ground_truth_turned_in_image_plane\": [";
+  for (size_t i = 0; i < e.turned_in_image_plane.size(); ++i)
+    o << (i ? ", " : "") << JsonString(e.turned_in_image_plane[i]);
+  o << "],\n" << pad << "\"per_image\": {";
   // Per image: which cameras carry the median (names are image file names: escaped).
   bool first = true;
   for (const auto& [name, position_error] : e.position_errors) {

@@ -45,12 +45,24 @@ struct PoseErrors {
   double median_rotation_error_deg = 0;
   double max_rotation_error_deg = 0;
   std::map<std::string, double> position_errors, rotation_errors_deg;  // per image
+  // Images whose ground truth matched only turned by 180 degrees about the optical axis
+  // (and was compared turned): see ComputePoseErrors.
+  std::vector<std::string> turned_in_image_plane;
 };
+
+// A ground-truth camera within this many degrees of the estimate turned by 180 degrees
+// about its optical axis is taken as turned (a real pose error is a few degrees at most).
+inline constexpr double kHalfTurnToleranceDeg = 20.0;
+
+// The same camera centre, turned by 180 degrees about the optical axis: the camera of the
+// image rotated by 180 degrees in its plane (about the principal point).
+CameraPose TurnedInImagePlane(const CameraPose& pose);
 
 // Aligns `estimated` to `ground_truth` by a similarity over their common images -- the
 // rotation from the camera orientations (chordal mean), scale and translation by least
-// squares over the camera centres -- and measures the errors. Throws Error with fewer
-// than 3 common images.
+// squares over the camera centres -- and measures the errors. Ground truth that matches an
+// image only turned by 180 degrees in its plane (Middlebury's gantry convention) is compared
+// turned and listed in turned_in_image_plane. Throws Error with fewer than 3 common images.
 PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& ground_truth);
 
 // Ground-truth readers.

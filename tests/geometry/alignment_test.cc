@@ -90,6 +90,53 @@ TEST(Alignment, PoseErrorsAreFrameInvariant) {
   EXPECT_THROW(ComputePoseErrors(two, gt), Error);
 }
 
+// Ground truth of an image turned by 180 degrees in its plane (Middlebury's gantry views,
+// templeRing's 32-47 in ../shared) is matched turned and named; any other rotation of a
+// camera about its axis, even 150 degrees, stays an error.
+TEST(Alignment, GroundTruthTurnedInImagePlaneIsMatchedAndNamed) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-3, 3);
+  NamedPoses gt, est;
+  const Eigen::Matrix3d Ra = RandomRotation(&rng);
+  const Eigen::Vector3d ta(1, -2, 0.5);
+  const double sa = 2.0;
+  for (int i = 0; i < 9; ++i) {
+    CameraPose p;
+    p.R = RandomRotation(&rng);
+    p.t = Eigen::Vector3d(u(rng), u(rng), u(rng));
+    const std::string name = "img" + std::to_string(i);
+    CameraPose q;
+    q.R = p.R * Ra.transpose();
+    q.t = sa * p.t - q.R * ta;
+    est[name] = q;
+    // Three of nine are turned in the file.
+    gt[name] = (i % 3 == 1) ? TurnedInImagePlane(p) : p;
+    EXPECT_LT((gt[name].Center() - p.Center()).norm(), 1e-12);
+  }
+  PoseErrors e = ComputePoseErrors(est, gt);
+  EXPECT_EQ(e.turned_in_image_plane, (std::vector<std::string>{"img1", "img4", "img7"}));
+  EXPECT_LT(e.median_position_error, 1e-9);
+  EXPECT_LT(e.max_rotation_error_deg, 1e-6);
+  EXPECT_NE(PoseErrorsToJson(e).find(
+                "\"ground_truth_turned_in_image_plane\": [\"img1\", \"img4\", \"img7\"]"),
+            std::string::npos)
+      << PoseErrorsToJson(e);
+  // An estimate turned by 150 degrees about its optical axis is an error, not a slip.
+  CameraPose& q = est["img0"];
+  const Eigen::Vector3d c = q.Center();
+  q.R = Eigen::AngleAxisd(150 * M_PI / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix() * q.R;
+  q.t = -q.R * c;
+  e = ComputePoseErrors(est, gt);
+  EXPECT_EQ(e.turned_in_image_plane.size(), 3u);
+  EXPECT_GT(e.rotation_errors_deg.at("img0"), 130);
+  // Untouched ground truth: nothing turned.
+  for (int i = 1; i < 9; i += 3) gt["img" + std::to_string(i)] =
+      TurnedInImagePlane(gt["img" + std::to_string(i)]);
+  e = ComputePoseErrors(est, gt);
+  EXPECT_TRUE(e.turned_in_image_plane.empty());
+  EXPECT_GT(e.rotation_errors_deg.at("img0"), 130);
+}
+
 TEST(Alignment, ReadsStrechaAndColmapGroundTruth) {
   const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "geometry" / "gt_readers";
   fs::remove_all(dir);
