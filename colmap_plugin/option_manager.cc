@@ -112,9 +112,10 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
   Add("HDDNetExtraction.precision", &e->precision,
       "auto (bf16 where the CPU has AVX512-BF16 or AMX, else fp32), fp32, or bf16: "
       "the networks' convolutions in bfloat16");
-  AddBool("HDDNetExtraction.descriptor_int8", &e->descriptor_int8,
-          "the descriptor's convolutions in int8, all but its last (which follows "
-          "precision): 1.4x faster and 0.7x the memory on AVX512-VNNI, 1.6x faster on AVX2");
+  Add("HDDNetExtraction.descriptor_int8", &e->descriptor_int8,
+      "the descriptor's convolutions in int8, all but its last (which follows precision): "
+      "1, 0, or auto (int8 where precision auto runs fp32 on the CPU: no AVX512-BF16 or AMX, "
+      "e.g. AVX2 CPUs, 1.6x faster there); 1.4x faster and 0.7x the memory on AVX512-VNNI");
   Add("HDDNetExtraction.int8_clip", &e->int8_clip,
       "descriptor_int8: activations are quantized in [0, int8_clip]");
   Add("HDDNetExtraction.nms_size", &e->nms_size, "non-maximum suppression window (odd, px)");

@@ -157,6 +157,7 @@ class Extraction {
     log_ << "Extracting " << plans.size() << " of " << names.size() << " images with "
          << extractor_->descriptor_type() << " (model " << extractor_->model_info().path << "; "
          << o_.extraction.ResolvedPrecision() << (o_.extraction.use_gpu ? " on the GPU" : "")
+         << (o_.extraction.ResolvedDescriptorInt8() ? ", int8 descriptor" : "")
          << ", kernels up to " << CpuIsaName(MaxCpuIsa()) << ")\n";
     Timer timer;
     std::vector<Pending> batch;

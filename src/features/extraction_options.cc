@@ -44,8 +44,11 @@ void HDDNetExtractionOptions::Check() const {
                "--HDDNetExtraction.precision must be auto, fp32 or bf16, got '", precision, "'");
   HDDNET_CHECK(!use_gpu || precision != "bf16",
                "--HDDNetExtraction.precision bf16 is for the CPU (use fp32 with use_gpu)");
-  HDDNET_CHECK(!use_gpu || !descriptor_int8,
-               "--HDDNetExtraction.descriptor_int8 is for the CPU (use 0 with use_gpu)");
+  HDDNET_CHECK(descriptor_int8 == "auto" || descriptor_int8 == "0" || descriptor_int8 == "1",
+               "--HDDNetExtraction.descriptor_int8 must be auto, 0 or 1, got '", descriptor_int8,
+               "'");
+  HDDNET_CHECK(!use_gpu || descriptor_int8 != "1",
+               "--HDDNetExtraction.descriptor_int8 1 is for the CPU (use 0 or auto with use_gpu)");
   HDDNET_CHECK(int8_clip > 0 && std::isfinite(int8_clip),
                "--HDDNetExtraction.int8_clip must be a positive number, got ", int8_clip);
 }
@@ -70,6 +73,16 @@ std::string HDDNetExtractionOptions::ResolvedPrecision() const {
   if (precision != "auto") return precision;
   if (use_gpu) return "fp32";
   return NativeBf16Allowed() ? "bf16" : "fp32";
+}
+
+bool HDDNetExtractionOptions::ResolvedDescriptorInt8() const {
+  if (descriptor_int8 != "auto") return descriptor_int8 == "1";
+  // Only in place of float on the CPU: an explicit fp32 stays float, and bf16 (within 0.001
+  // of fp32 on Oxford) is kept where it runs natively.
+  // AVX2 or better: where it was measured, and where every x86 LibTorch has the oneDNN
+  // quantized engine (the extractor says so if one does not).
+  return !use_gpu && precision == "auto" && ResolvedPrecision() == "fp32" &&
+         CpuIsaAllowed(CpuIsa::kAvx2);
 }
 
 std::vector<std::string> HDDNetExtractionOptions::PresetNames() {
@@ -146,7 +159,7 @@ std::string HDDNetExtractionOptions::FeatureAffectingText() const {
   // Resolved, and absent at fp32: databases written before the option existed resume.
   if (ResolvedPrecision() != "fp32") os << ";precision=" << ResolvedPrecision();
   // Absent when off, for the same reason.
-  if (descriptor_int8) os << ";descriptor_int8=1;int8_clip=" << int8_clip;
+  if (ResolvedDescriptorInt8()) os << ";descriptor_int8=1;int8_clip=" << int8_clip;
   return os.str();
 }
 
@@ -164,7 +177,9 @@ std::string HDDNetExtractionOptions::SchemeText() const {
              : "")
      << ", "
      << ResolvedPrecision() << (precision == "auto" ? " (auto)" : "")
-     << (descriptor_int8 ? ", int8 descriptor" : "");
+     << (ResolvedDescriptorInt8()
+             ? std::string(", int8 descriptor") + (descriptor_int8 == "auto" ? " (auto)" : "")
+             : "");
   return os.str();
 }
 

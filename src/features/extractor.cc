@@ -72,10 +72,10 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     model_->eval();
     model_->descriptor->set_strip_pixels(options_.strip_pixels);
     nets::FoldBatchNorm(model_);
-    if (options_.descriptor_int8) {
+    if (options_.ResolvedDescriptorInt8()) {
       HDDNET_CHECK(nets::QuantizedConvChain::Available(),
-                   "--HDDNetExtraction.descriptor_int8 1: this LibTorch has no oneDNN quantized "
-                   "engine; use 0");
+                   "--HDDNetExtraction.descriptor_int8 ", options_.descriptor_int8,
+                   " (int8 here): this LibTorch has no oneDNN quantized engine; use 0");
       model_->descriptor->EnableInt8(options_.int8_clip);
     }
     if (options_.use_gpu) {

@@ -55,13 +55,16 @@ struct HDDNetExtractionOptions {
   std::string precision = "auto";
   // The descriptor's convolutions in int8 (nets/quantized_conv.h), except the fusion's last
   // (signed output), which keeps `precision`; activations quantized in [0, int8_clip]
-  // (they are batch-normalised: unit variance before the ReLU). Off by default until the
-  // whole suite is rerun with it; its accuracy and speed: docs/extraction.md, "int8
-  // descriptor".
-  bool descriptor_int8 = false;
+  // (they are batch-normalised: unit variance before the ReLU). "1", "0", or "auto": int8
+  // where `precision` is auto and resolves to fp32 on the CPU (no AVX512-BF16 or AMX, e.g.
+  // AVX2 CPUs: 1.6x faster there, Oxford within 0.005 of float), float where bf16 runs.
+  // Its accuracy and speed: docs/extraction.md, "int8 descriptor".
+  std::string descriptor_int8 = "auto";
   double int8_clip = 8.0;
   // The precision "auto" resolves to on this machine ("fp32" or "bf16").
   std::string ResolvedPrecision() const;
+  // Whether the descriptor runs in int8 on this machine (resolves descriptor_int8 "auto").
+  bool ResolvedDescriptorInt8() const;
   // The descriptor runs on horizontal strips of about this many pixels of a level (its
   // hand-crafted block and trunk; the fusion on the matching 1/4-resolution strips):
   // peak memory grows with it, and strips below ~2^18 pixels of a 1600 px level pay

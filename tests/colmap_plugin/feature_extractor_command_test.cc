@@ -159,7 +159,8 @@ TEST(HddnetColmapCommand, VersionNamesTheVersionAndTheDefaultModelsHash) {
 // HDDNET_MAX_ISA=avx2 runs the code path of an AVX2 machine (our kernels' AVX2 versions where
 // the AVX-512 ones would run, LibTorch and oneDNN capped too): the same keypoints as the full
 // path, in float. oneDNN capped below bf16 makes "precision auto" choose float: with bf16 it
-// failed every image (issue 31). A bad cap is refused before anything runs.
+// failed every image (issue 31), and "descriptor_int8 auto" then int8. A bad cap is refused
+// before anything runs.
 TEST(HddnetColmapCommand, IsaCapRunsTheCappedPathWithTheSameKeypoints) {
   const fs::path root = fs::path(HDDNET_TEST_TMP_DIR) / "colmap_plugin_isa";
   const std::string model = MakeImagesAndModel(root, 160, 120, 70);
@@ -190,7 +191,11 @@ TEST(HddnetColmapCommand, IsaCapRunsTheCappedPathWithTheSameKeypoints) {
       EXPECT_GE(same, a.size() - 1) << "float rounding may swap one tie, not more";
     }
   }
+  // ... and descriptor_int8 auto then runs the descriptor in int8 (in place of fp32).
   r = run("env ONEDNN_MAX_CPU_ISA=AVX2", "auto.db", "");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("; fp32, int8 descriptor, kernels up to"), std::string::npos) << r.out;
+  r = run("env ONEDNN_MAX_CPU_ISA=AVX2", "float.db", "--HDDNetExtraction.descriptor_int8 0");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("; fp32, kernels up to"), std::string::npos) << r.out;
   // bf16 asked for explicitly under that cap: refused once, naming the cap, nothing written.

@@ -11,8 +11,10 @@
 #include <opencv2/imgproc.hpp>
 
 #include "nets/model_file.h"
+#include "nets/quantized_conv.h"
 #include "synth/texture.h"
 #include "testing/blob_model.h"
+#include "util/cpu_isa.h"
 #include "util/error.h"
 #include "util/misc.h"
 
@@ -652,7 +654,10 @@ TEST(Extractor, Int8DescriptorFollowsFloat) {
   FeatureDescriptors df, dq;
   FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &kf, &df);
   const std::string float_text = o.FeatureAffectingText();
-  o.descriptor_int8 = true;
+  // "auto" keeps an explicit fp32 in float.
+  o.descriptor_int8 = "auto";
+  EXPECT_FALSE(o.ResolvedDescriptorInt8());
+  o.descriptor_int8 = "1";
   FeatureExtractor::Create(o)->Extract(img, cv::Mat(), &kq, &dq);
   ASSERT_GT(kf.size(), 500u);
   ASSERT_EQ(kf.size(), kq.size());
@@ -665,6 +670,37 @@ TEST(Extractor, Int8DescriptorFollowsFloat) {
   EXPECT_EQ(float_text.find("int8"), std::string::npos);
   EXPECT_NE(o.FeatureAffectingText().find("descriptor_int8=1;int8_clip=8"), std::string::npos);
   o.int8_clip = 0;
+  EXPECT_THROW(o.Check(), Error);
+  o.int8_clip = 8;
+  o.descriptor_int8 = "yes";
+  EXPECT_THROW(o.Check(), Error);
+}
+
+// "auto": int8 exactly where precision auto runs the CPU in fp32 (an AVX2 CPU, or this one
+// capped at AVX2), float where bf16 runs, on the GPU, and with an explicit precision.
+TEST(ExtractionOptions, Int8AutoFollowsTheResolvedPrecision) {
+  HDDNetExtractionOptions o;
+  ASSERT_EQ(o.descriptor_int8, "auto");
+  ASSERT_EQ(o.precision, "auto");
+  EXPECT_EQ(o.ResolvedDescriptorInt8(),
+            o.ResolvedPrecision() == "fp32" && CpuIsaAllowed(CpuIsa::kAvx2));
+  // Where it resolves to int8, the engine is there (the extractor would refuse otherwise).
+  if (o.ResolvedDescriptorInt8()) EXPECT_TRUE(nets::QuantizedConvChain::Available());
+  EXPECT_EQ(o.FeatureAffectingText().find("descriptor_int8") != std::string::npos,
+            o.ResolvedDescriptorInt8());
+  o.precision = "fp32";
+  EXPECT_FALSE(o.ResolvedDescriptorInt8());
+  o.precision = "bf16";
+  EXPECT_FALSE(o.ResolvedDescriptorInt8());
+  o.precision = "auto";
+  o.use_gpu = true;
+  EXPECT_FALSE(o.ResolvedDescriptorInt8());
+  o.use_gpu = false;
+  o.descriptor_int8 = "0";
+  EXPECT_FALSE(o.ResolvedDescriptorInt8());
+  o.descriptor_int8 = "1";
+  EXPECT_TRUE(o.ResolvedDescriptorInt8());
+  o.use_gpu = true;
   EXPECT_THROW(o.Check(), Error);
 }
 
