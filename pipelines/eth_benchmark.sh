@@ -184,7 +184,9 @@ write_report() {
   echo "Pose errors (when the scene has ground-truth cameras): the model is mapped onto the truth by a"
   echo "similarity (rotation: chordal mean of the camera orientations; scale and translation: least"
   echo "squares over the camera centres); position error as a percentage of the scene size (the largest"
-  echo "distance between two ground-truth camera centres). Times are wall-clock seconds of each stage."
+  echo "distance between two ground-truth camera centres); ground truth that matches its image only turned"
+  echo "by 180 degrees in the image plane is compared turned (analysis.txt names the images)."
+  echo "Times are wall-clock seconds of each stage."
   echo "The row's statistics are the largest model's; every model the mapper made is in the models column."
   if [[ "$INTRINSICS" == ground_truth ]]; then
     echo
