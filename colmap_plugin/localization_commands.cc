@@ -50,9 +50,10 @@ int RunLocalizationSplit(int argc, char** argv) {
   LocalizationSplitOptions o;
   OptionManager opts("localization_split");
   opts.AddRequired("ground_truth_path", &ground_truth,
-                   "cameras: a folder of Strecha *.camera files, a Middlebury *_par.txt file or a "
-                   "COLMAP model folder");
-  opts.Add("image_path", &image_path, "the images (Middlebury: for their sizes)");
+                   "cameras: a folder of Strecha *.camera files, a Middlebury *_par.txt file, a "
+                   "NeRF transforms.json or a COLMAP model folder");
+  opts.Add("image_path", &image_path,
+           "the images (Middlebury, and NeRF without w and h: for their sizes)");
   opts.AddRequired("output_path", &output_path,
                    "writes reference.nvm, database_intrinsics.txt, queries_with_intrinsics.txt, "
                    "queries_ground_truth.txt");
@@ -115,8 +116,9 @@ int RunSetIntrinsics(int argc, char** argv) {
            "known intrinsics 'name MODEL W H params...' (e.g. the queries' list)");
   opts.Add("ground_truth_path", &ground_truth_path,
            "or the intrinsics of ground-truth cameras: a folder of Strecha *.camera files, a "
-           "Middlebury *_par.txt file or a COLMAP model folder");
-  opts.Add("image_path", &image_path, "the images (Middlebury: for their sizes)");
+           "Middlebury *_par.txt file, a NeRF transforms.json or a COLMAP model folder");
+  opts.Add("image_path", &image_path,
+           "the images (Middlebury, and NeRF without w and h: for their sizes)");
   int code = 0;
   if (!opts.Parse(argc, argv, &code)) return code;
   try {

@@ -80,8 +80,9 @@ int RunModelAnalyzerCommand(int argc, char** argv) {
   opts.AddRequired("path", &path, "COLMAP model folder (binary or text)");
   opts.Add("output_json", &json_path, "also write the statistics as JSON to this file");
   opts.Add("ground_truth_path", &ground_truth_path,
-           "ground-truth cameras (folder of Strecha *.camera files, or a COLMAP text model / "
-           "images.txt): adds pose errors after a similarity alignment");
+           "ground-truth cameras (folder of Strecha *.camera files, a Middlebury *_par.txt, a "
+           "NeRF transforms.json, or a COLMAP text model / images.txt): adds pose errors after "
+           "a similarity alignment");
   opts.Add("database_path", &database_path,
            "the database the model was built from: adds the reprojection error by keypoint "
            "scale (half-octave bins; HDD-Net's pyramid levels)");

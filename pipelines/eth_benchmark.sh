@@ -25,8 +25,8 @@
 #                      completed, so a killed run's rerun ends with an uninterrupted report)
 #
 # A scene is a folder with images/ (or images directly) and optionally gt_dense_cameras/
-# (Strecha *.camera files), sparse_gt/ (a COLMAP text model) or one *_par.txt
-# (Middlebury). Writes OUT/results.md, OUT/results.json and per scene and method
+# (Strecha *.camera files), sparse_gt/ (a COLMAP text model), one *_par.txt (Middlebury)
+# or transforms.json (NeRF: instant-ngp, nerfstudio; its frames named by file name). Writes OUT/results.md, OUT/results.json and per scene and method
 # OUT/<scene>/<method>/ (database, models, logs).
 # Methods: sift = COLMAP 3.8 CPU SIFT with its defaults except max_num_features (and GPU off);
 # sift_cut = the same, cut to its top max_num_features by scale (hddnet_colmap feature_cutter);
@@ -264,8 +264,9 @@ for scene in $SCENES; do
     pars=("$scene"/*_par.txt)
     [[ ${#pars[@]} == 1 && -f "${pars[0]}" ]] && gt="${pars[0]}"
   fi
+  [[ -z "$gt" && -f "$scene/transforms.json" ]] && gt="$scene/transforms.json"
   [[ -n "$gt" || "$INTRINSICS" == estimated ]] || {
-    echo "ERROR: --intrinsics ground_truth: scene '$scene' has no gt_dense_cameras/, sparse_gt/ or *_par.txt" >&2; exit 2; }
+    echo "ERROR: --intrinsics ground_truth: scene '$scene' has no gt_dense_cameras/, sparse_gt/, *_par.txt or transforms.json" >&2; exit 2; }
   for method in $METHODS; do
     w="$OUT/$sname/$method"
     if [[ "$RESUME" == 1 && -f "$w/finished" ]] && grep -q '| ok |' "$w/row.md" 2>/dev/null; then

@@ -4,6 +4,7 @@
 add_library(hddnet_geometry STATIC
   absolute_pose.cc
   alignment.cc
+  nerf_transforms.cc
   verification.cc)
 target_include_directories(hddnet_geometry PUBLIC ${PROJECT_SOURCE_DIR}/src)
 target_compile_options(hddnet_geometry PRIVATE ${HDDNET_WARNINGS})

@@ -9,6 +9,7 @@
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 
+#include "geometry/nerf_transforms.h"
 #include "sfm/model_analyzer.h"  // JsonString
 #include "util/error.h"
 #include "util/misc.h"
@@ -260,6 +261,7 @@ GroundTruthFormat DetectGroundTruthFormat(const std::string& path) {
   namespace fs = std::filesystem;
   HDDNET_CHECK(fs::exists(path), "ground truth ", path, " does not exist");
   if (fs::is_regular_file(path)) {
+    if (fs::path(path).extension() == ".json") return GroundTruthFormat::kNerfTransforms;
     // Middlebury's files start with the camera count; an images.txt with '#' comments or
     // an image line of ten fields.
     std::ifstream in(path);
@@ -292,6 +294,11 @@ NamedPoses ReadGroundTruthPoses(const std::string& path) {
                    " is a binary COLMAP model: convert it to text first (colmap model_converter "
                    "--input_path ", path, " --output_path DIR --output_type TXT)");
       return ReadColmapImagesText((fs::path(path) / "images.txt").string());
+    case GroundTruthFormat::kNerfTransforms: {
+      NamedPoses poses;
+      for (const NerfCamera& c : ReadNerfTransforms(path)) poses[c.name] = c.pose;
+      return poses;
+    }
     case GroundTruthFormat::kStrechaFolder:
       break;
   }

@@ -97,12 +97,19 @@ NamedPoses ReadColmapImagesText(const std::string& images_txt);
 
 // What a ground-truth path holds, by one set of rules for every reader of ground truth
 // (model_analyzer, set_intrinsics, localization_split, localization_evaluator):
+//  - a file named *.json: a NeRF transforms.json (geometry/nerf_transforms.h);
 //  - a file whose first line is a number alone: a Middlebury parameter file (*_par.txt);
 //  - any other file: a COLMAP images.txt (poses only);
 //  - a folder with images.txt or images.bin: a COLMAP model (text or binary);
 //  - any other folder: Strecha *.camera files.
 // Throws Error naming the path when it does not exist.
-enum class GroundTruthFormat { kMiddleburyPar, kColmapImagesText, kColmapModel, kStrechaFolder };
+enum class GroundTruthFormat {
+  kMiddleburyPar,
+  kColmapImagesText,
+  kColmapModel,
+  kStrechaFolder,
+  kNerfTransforms
+};
 GroundTruthFormat DetectGroundTruthFormat(const std::string& path);
 
 // Ground-truth poses from `path` (DetectGroundTruthFormat). A binary COLMAP model is an

@@ -8,6 +8,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "geometry/alignment.h"
+#include "geometry/nerf_transforms.h"
 #include "image/camera_models.h"
 #include "util/error.h"
 #include "util/misc.h"
@@ -46,6 +47,30 @@ std::vector<ReferenceImage> ReadMiddleburyPar(const std::string& path, const std
   return out;
 }
 
+// A NeRF transforms.json: PINHOLE, or OPENCV where it gives distortion; the image size
+// from the file, else from the image.
+std::vector<ReferenceImage> ReadNerf(const std::string& path, const std::string& image_path) {
+  std::vector<ReferenceImage> out;
+  for (const NerfCamera& c : ReadNerfTransforms(path)) {
+    uint64_t w = c.width, h = c.height;
+    if (w == 0 || h == 0) {
+      const std::string image = (fs::path(image_path) / c.name).string();
+      const cv::Mat header = cv::imread(image, cv::IMREAD_UNCHANGED);
+      HDDNET_CHECK(!header.empty(), path, ": frame ", c.name, " has no \"w\" and \"h\" and the "
+                   "image ", image, " cannot be read (its size is the camera's)");
+      w = header.cols;
+      h = header.rows;
+    }
+    ImageIntrinsics in = PinholeIntrinsics(c.name, c.K, w, h);
+    if (c.k1 != 0 || c.k2 != 0 || c.p1 != 0 || c.p2 != 0) {
+      in.model_id = kOpenCV;
+      in.params.insert(in.params.end(), {c.k1, c.k2, c.p1, c.p2});
+    }
+    out.push_back({in, c.pose});
+  }
+  return out;
+}
+
 }  // namespace
 
 std::vector<ReferenceImage> ReadGroundTruthCameras(const std::string& ground_truth_path,
@@ -64,6 +89,9 @@ std::vector<ReferenceImage> ReadGroundTruthCameras(const std::string& ground_tru
                       "folder (with cameras.txt)"));
     case GroundTruthFormat::kStrechaFolder:
       out = ReadStrechaFolder(ground_truth_path);
+      break;
+    case GroundTruthFormat::kNerfTransforms:
+      out = ReadNerf(ground_truth_path, image_path);
       break;
   }
   std::sort(out.begin(), out.end(), [](const ReferenceImage& a, const ReferenceImage& b) {

@@ -356,6 +356,20 @@ TEST(SfmCommands, ModelAnalyzerTextJsonAndPoseErrors) {
   EXPECT_NE(j.find("\"registered_images\": 3"), std::string::npos) << j;
   EXPECT_NE(j.find("\"mean_track_length\": 3"), std::string::npos) << j;
   EXPECT_NE(j.find("\"num_compared\": 3"), std::string::npos) << j;
+  // The same cameras as a NeRF transforms.json (camera-to-world, OpenGL axes: y and z
+  // flipped), im2's turned by 180 degrees in the image plane (Middlebury-style): no error,
+  // and im2 named as turned.
+  std::ofstream(dir / "transforms.json")
+      << R"({"fl_x": 100, "w": 100, "h": 100, "frames": [)"
+      << R"({"file_path": "images/im0.png", "transform_matrix": [[1,0,0,0],[0,-1,0,0],[0,0,-1,0],[0,0,0,1]]},)"
+      << R"({"file_path": "images/im1.png", "transform_matrix": [[1,0,0,1],[0,-1,0,-0.1],[0,0,-1,0],[0,0,0,1]]},)"
+      << R"({"file_path": "images/im2.png", "transform_matrix": [[-1,0,0,2],[0,1,0,-0.4],[0,0,-1,0],[0,0,0,1]]}]})";
+  const auto nerf = RunHddnetColmap("model_analyzer --path " + dir.string() +
+                                    " --ground_truth_path " + (dir / "transforms.json").string());
+  ASSERT_EQ(nerf.code, 0) << nerf.out;
+  EXPECT_NE(nerf.out.find("Images with ground truth: 3 of 3"), std::string::npos) << nerf.out;
+  EXPECT_NE(nerf.out.find("Median rotation error: 0 deg"), std::string::npos) << nerf.out;
+  EXPECT_NE(nerf.out.find("compared turned (1): im2.png"), std::string::npos) << nerf.out;
   const auto bad = RunHddnetColmap("model_analyzer --path " + (dir / "missing").string());
   EXPECT_NE(bad.code, 0);
   EXPECT_NE(bad.out.find("model_analyzer --path"), std::string::npos) << bad.out;  // the failed command
