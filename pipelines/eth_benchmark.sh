@@ -19,6 +19,9 @@
 #                      with COLMAP's ImageReader defaults, self-calibrated by the mapper;
 #                      ground_truth: every method's cameras set to the scene's ground-truth
 #                      intrinsics before verification, and the mapper keeps them fixed)
+#       [--pairing exhaustive|sequential]  (which pairs every method matches: all of them, or
+#                      each image with the next 10 in name order and those 2^k further on,
+#                      COLMAP's sequential_matcher defaults, for video and walks)
 #       [--mapper_options "--Mapper.init_min_num_inliers 30 ..."]  (every method's mapper: the
 #                      documented way out when COLMAP's mapper finds no good initial pair)
 #       [--resume 1|0]  (1: a rerun with the same options keeps the methods an earlier run
@@ -30,7 +33,8 @@
 # OUT/<scene>/<method>/ (database, models, logs).
 # Methods: sift = COLMAP 3.8 CPU SIFT with its defaults except max_num_features (and GPU off);
 # sift_cut = the same, cut to its top max_num_features by scale (hddnet_colmap feature_cutter);
-# hddnet = hddnet_colmap feature_extractor + exhaustive_matcher (COLMAP's verifier);
+# hddnet = hddnet_colmap feature_extractor + exhaustive_matcher (COLMAP's verifier; with
+# --pairing sequential both use their sequential_matcher);
 # hddnet-<preset> (e.g. hddnet-sfm) = the same with that extraction preset instead of --preset.
 # Both use the same camera handling (COLMAP's ImageReader defaults, or with --intrinsics
 # ground_truth the scene's), mapper and analysis.
@@ -46,7 +50,7 @@ set -euo pipefail
 
 OUT=""; SCENES=""; METHODS="sift hddnet"; BUILD="build"; MAXF=2048; MAXSIZE=1600
 MODEL=""; THREADS=$(nproc); UNTRAINED=0; PRESET=default; MATCHOPTS=""; EXTOPTS=""; SEEDS=1
-INTRINSICS=estimated; MAPPEROPTS=""; RESUME=1
+INTRINSICS=estimated; MAPPEROPTS=""; RESUME=1; PAIRING=exhaustive
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --output_path) OUT="$2"; shift 2 ;;
@@ -64,6 +68,7 @@ while [[ $# -gt 0 ]]; do
     --seeds) SEEDS="$2"; shift 2 ;;
     --intrinsics) INTRINSICS="$2"; shift 2 ;;
     --mapper_options) MAPPEROPTS="$2"; shift 2 ;;
+    --pairing) PAIRING="$2"; shift 2 ;;
     --resume) RESUME="$2"; shift 2 ;;
     -h|--help) awk 'NR > 1 && /^set -euo/ { exit } NR > 1' "$0"; exit 0 ;;  # the header
     *) echo "ERROR: unknown option $1 (see $0 -h)" >&2; exit 2 ;;
@@ -71,6 +76,8 @@ while [[ $# -gt 0 ]]; do
 done
 [[ -n "$OUT" && -n "$SCENES" ]] || { echo "ERROR: --output_path and --scenes are required" >&2; exit 2; }
 [[ "$SEEDS" =~ ^[1-9][0-9]*$ ]] || { echo "ERROR: --seeds must be a whole number >= 1, got '$SEEDS'" >&2; exit 2; }
+[[ "$PAIRING" == exhaustive || "$PAIRING" == sequential ]] \
+  || { echo "ERROR: --pairing must be exhaustive or sequential, got '$PAIRING'" >&2; exit 2; }
 [[ "$INTRINSICS" == estimated || "$INTRINSICS" == ground_truth ]] \
   || { echo "ERROR: --intrinsics must be estimated or ground_truth, got '$INTRINSICS'" >&2; exit 2; }
 [[ "$RESUME" == 0 || "$RESUME" == 1 ]] || { echo "ERROR: --resume must be 0 or 1, got '$RESUME'" >&2; exit 2; }
@@ -118,15 +125,15 @@ analyse() {
   stage "$3" "$HDD" model_analyzer --path "$best" --database_path "$2" --output_json "$4" "${gtarg[@]}"
 }
 # The stages --seeds repeats: LOG DATABASE SEED (COLMAP's --random_seed; 0 is its default).
-# COLMAP's exhaustive matcher matches and verifies in one pass.
+# COLMAP's matchers match and verify in one pass.
 sift_match() {
-  stage "$1" "$COLMAP" exhaustive_matcher --database_path "$2" --SiftMatching.use_gpu 0 \
+  stage "$1" "$COLMAP" "${PAIRING}_matcher" --database_path "$2" --SiftMatching.use_gpu 0 \
     --SiftMatching.num_threads "$THREADS" --random_seed "$3"
 }
 # HDD-Net's matcher run again skips the matched pairs and runs COLMAP's verifier on them.
 hddnet_verify() {
   # shellcheck disable=SC2086  # $MATCHOPTS: "--option value ..." pairs, split on purpose
-  stage "$1" "$HDD" exhaustive_matcher --database_path "$2" --HDDNetMatching.num_threads "$THREADS" \
+  stage "$1" "$HDD" "${PAIRING}_matcher" --database_path "$2" --HDDNetMatching.num_threads "$THREADS" \
     --HDDNetMatching.verification_num_threads "$THREADS" --HDDNetMatching.random_seed "$3" $MATCHOPTS
 }
 # LOG DATABASE SEED OUTPUT_FOLDER
@@ -165,7 +172,7 @@ write_report() {
   {
   echo "# ETH SfM benchmark protocol: results"
   echo
-  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED --preset $PRESET${MATCHOPTS:+ --matching_options \"$MATCHOPTS\"}${EXTOPTS:+ --extraction_options \"$EXTOPTS\"}$( [[ $SEEDS -gt 1 ]] && echo " --seeds $SEEDS")$( [[ $INTRINSICS != estimated ]] && echo " --intrinsics $INTRINSICS")${MAPPEROPTS:+ --mapper_options \"$MAPPEROPTS\"}\`"
+  echo "Command: \`pipelines/eth_benchmark.sh --output_path $OUT --scenes \"$SCENES\" --methods \"$METHODS\" --build_path $BUILD --max_num_features $MAXF --max_image_size $MAXSIZE --num_threads $THREADS --allow_untrained_model $UNTRAINED --preset $PRESET${MATCHOPTS:+ --matching_options \"$MATCHOPTS\"}${EXTOPTS:+ --extraction_options \"$EXTOPTS\"}$( [[ $SEEDS -gt 1 ]] && echo " --seeds $SEEDS")$( [[ $INTRINSICS != estimated ]] && echo " --intrinsics $INTRINSICS")${MAPPEROPTS:+ --mapper_options \"$MAPPEROPTS\"}$( [[ $PAIRING != exhaustive ]] && echo " --pairing $PAIRING")\`"
   echo
   echo "Date: $(date -u +%Y-%m-%dT%H:%M:%SZ); $("$COLMAP" help 2>/dev/null | head -1); hddnet model: $MODEL, preset $PRESET"
   echo
@@ -251,7 +258,7 @@ write_report() {
 report_on_exit
 
 # What the results depend on: a rerun with the same options keeps the finished methods.
-check_resume "$OUT" "scenes=$SCENES maxf=$MAXF maxsize=$MAXSIZE model=$MODEL $(model_stamp "$MODEL") untrained=$UNTRAINED preset=$PRESET matching=$MATCHOPTS extraction=$EXTOPTS seeds=$SEEDS intrinsics=$INTRINSICS mapper=$MAPPEROPTS colmap=$COLMAP"
+check_resume "$OUT" "scenes=$SCENES maxf=$MAXF maxsize=$MAXSIZE model=$MODEL $(model_stamp "$MODEL") untrained=$UNTRAINED preset=$PRESET matching=$MATCHOPTS extraction=$EXTOPTS seeds=$SEEDS intrinsics=$INTRINSICS mapper=$MAPPEROPTS colmap=$COLMAP$( [[ $PAIRING != exhaustive ]] && echo " pairing=$PAIRING")"
 
 for scene in $SCENES; do
   scene="$(cd "$scene" && pwd)"; sname="$(basename "$scene")"
@@ -311,7 +318,7 @@ for scene in $SCENES; do
         [[ "$status" == ok ]] && { known_intrinsics "$log" "$db" || status="failed: set_intrinsics"; }
         # Word-split on purpose: "--option value ..." pairs.
         # shellcheck disable=SC2086
-        [[ "$status" == ok ]] && { stage "$log" "$HDD" exhaustive_matcher --database_path "$db" \
+        [[ "$status" == ok ]] && { stage "$log" "$HDD" "${PAIRING}_matcher" --database_path "$db" \
           --HDDNetMatching.num_threads "$THREADS" --skip_geometric_verification 1 $MATCHOPTS \
           || status="failed: matching"; }
         t2=$(now); t_match=$(elapsed "$t1" "$t2")
@@ -423,6 +430,7 @@ for scene in $SCENES; do
     model_json="null"; [[ -f "$w/model.json" ]] && model_json=$(cat "$w/model.json")
     entry="{\"scene\": \"$sname\", \"method\": \"$method\", \"status\": \"$status\", \"images\": $nimg,"
     entry+=" \"intrinsics\": \"$INTRINSICS\","
+    entry+=" \"pairing\": \"$PAIRING\","
     entry+=" \"inlier_pairs\": ${ipairs:-null}, \"inlier_matches\": ${imatches:-null},"
     entry+=" \"seconds\": {\"extraction\": ${t_ext:-null}, \"matching\": ${t_match:-null}, \"verification\": $( [[ "$t_ver" =~ ^[0-9.]+$ ]] && echo "$t_ver" || echo null ), \"mapper\": ${t_map:-null}, \"total\": ${t_total:-null}},"
     entry+=" \"models\": $( [[ -f "$log" ]] && models_json "$log" || echo "[]" ), \"images_outside_largest\": ${outside:-null},"

@@ -122,6 +122,26 @@ if bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/bad_gt" --scenes "
   fail "--intrinsics ground_truth was accepted for a scene without ground truth"; fi
 grep -q "nogt' has no gt_dense_cameras" "$TMP/bad_gt.log" || { cat "$TMP/bad_gt.log"; fail "the error does not name the scene"; }
 
+# --pairing sequential: every method matches with its sequential_matcher (SIFT: COLMAP's).
+bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/eth_seq" --scenes "$TMP/scene" \
+  --methods "sift_cut hddnet" --build_path "$BUILD" --max_num_features 1024 \
+  --max_image_size 640 --num_threads 1 --pairing sequential > "$TMP/eth_seq.log" 2>&1 \
+  || { cat "$TMP/eth_seq.log"; fail "eth_benchmark.sh --pairing sequential"; }
+for m in sift_cut hddnet; do
+  r=$(row "$TMP/eth_seq/results.md" scene "$m")
+  [[ "$(cell "$r" 18)" == ok && "$(cell "$r" 4)" == 8 ]] || fail "eth_seq $m: '$r'"
+  grep -q '^\$ .*sequential_matcher --database_path' "$TMP/eth_seq/scene/$m/pipeline.log" \
+    || fail "eth_seq $m: no sequential_matcher in its log"
+  if grep -q '^\$ .*exhaustive_matcher' "$TMP/eth_seq/scene/$m/pipeline.log"; then
+    fail "eth_seq $m: an exhaustive matcher ran"; fi
+done
+[[ $(grep -c '"pairing": "sequential"' "$TMP/eth_seq/results.json") == 2 ]] || fail "results.json does not say the pairing"
+grep -q -- "--pairing sequential" "$TMP/eth_seq/results.md" || fail "the report's command lacks --pairing"
+if bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/eth_badpair" --scenes "$TMP/scene" \
+     --build_path "$BUILD" --pairing spatial > "$TMP/eth_badpair.log" 2>&1; then
+  fail "--pairing spatial was accepted"; fi
+grep -q "pairing must be exhaustive or sequential" "$TMP/eth_badpair.log" || fail "no message for a bad --pairing"
+
 # Localisation: 12 views, every 3rd a query, the truth as a Middlebury-style parameter file
 # (count, then NAME K(9) R(9) t(3)), converted from generate_scene's cameras.txt.
 "$HDD" generate_scene --output_path "$TMP/ring" --num_images 12 --seed 3 > /dev/null
