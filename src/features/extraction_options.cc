@@ -78,9 +78,9 @@ std::string HDDNetExtractionOptions::ResolvedPrecision() const {
 bool HDDNetExtractionOptions::ResolvedDescriptorInt8() const {
   if (descriptor_int8 != "auto") return descriptor_int8 == "1";
   // Only in place of float on the CPU: an explicit fp32 stays float, and bf16 (within 0.001
-  // of fp32 on Oxford) is kept where it runs natively.
-  // AVX2 or better: where it was measured, and where every x86 LibTorch has the oneDNN
-  // quantized engine (the extractor says so if one does not).
+  // of fp32 on Oxford) is kept where it runs natively. AVX2 or better: where it was
+  // measured, and where x86 LibTorch builds have the oneDNN quantized engine (the extractor
+  // says so if one does not).
   return !use_gpu && precision == "auto" && ResolvedPrecision() == "fp32" &&
          CpuIsaAllowed(CpuIsa::kAvx2);
 }

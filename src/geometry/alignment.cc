@@ -53,6 +53,9 @@ double RotationAngleDeg(const Eigen::Matrix3d& R) {
 
 namespace {
 
+// A half turn about the camera's optical axis, in camera coordinates.
+const Eigen::Matrix3d kHalfTurnAboutZ = Eigen::Vector3d(-1, -1, 1).asDiagonal();
+
 // The alignment's rotation: the chordal mean of R_gt^T R_est over the images, not a fit to
 // the centres: cameras on an arc or a line leave the rotation about it undetermined by the
 // centres, and a small centre error would then tilt every camera.
@@ -78,10 +81,9 @@ Eigen::Matrix3d CameraFrameError(const CameraPose& est, const CameraPose& gt,
 }  // namespace
 
 CameraPose TurnedInImagePlane(const CameraPose& pose) {
-  const Eigen::Matrix3d F = Eigen::Vector3d(-1, -1, 1).asDiagonal();
   CameraPose out;
-  out.R = F * pose.R;
-  out.t = F * pose.t;  // the centre -R^T t stays
+  out.R = kHalfTurnAboutZ * pose.R;
+  out.t = kHalfTurnAboutZ * pose.t;  // the centre -R^T t stays
   return out;
 }
 
@@ -105,11 +107,12 @@ PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& grou
   // 180-degree error. Pixels fix an image's orientation, so an estimate is never upside down.
   NamedPoses ground_truth = ground_truth_in;
   {
+    // Fewer than half turned leave this first alignment's rotation right: the mean of R_a
+    // and of R_a's half turns about many axes has R_a as its polar factor.
     const Eigen::Matrix3d R_a = MeanAlignmentRotation(names, estimated, ground_truth);
-    const Eigen::Matrix3d F = Eigen::Vector3d(-1, -1, 1).asDiagonal();
     for (const auto& n : names) {
       const Eigen::Matrix3d E = CameraFrameError(estimated.at(n), ground_truth.at(n), R_a);
-      if (RotationAngleDeg(F * E) < kHalfTurnToleranceDeg) {
+      if (RotationAngleDeg(kHalfTurnAboutZ * E) < kHalfTurnToleranceDeg) {
         ground_truth[n] = TurnedInImagePlane(ground_truth.at(n));
         e.turned_in_image_plane.push_back(n);
       }
