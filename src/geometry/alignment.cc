@@ -106,16 +106,14 @@ PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& grou
   // for every such view) is compared turned, and named, so the slip does not read as a
   // 180-degree error. Pixels fix an image's orientation, so an estimate is never upside down.
   NamedPoses ground_truth = ground_truth_in;
-  {
-    // Fewer than half turned leave this first alignment's rotation right: the mean of R_a
-    // and of R_a's half turns about many axes has R_a as its polar factor.
-    const Eigen::Matrix3d R_a = MeanAlignmentRotation(names, estimated, ground_truth);
-    for (const auto& n : names) {
-      const Eigen::Matrix3d E = CameraFrameError(estimated.at(n), ground_truth.at(n), R_a);
-      if (RotationAngleDeg(kHalfTurnAboutZ * E) < kHalfTurnToleranceDeg) {
-        ground_truth[n] = TurnedInImagePlane(ground_truth.at(n));
-        e.turned_in_image_plane.push_back(n);
-      }
+  // Fewer than half turned leave this first alignment's rotation right: the mean of R_a and
+  // of R_a's half turns about many axes has R_a as its polar factor.
+  const Eigen::Matrix3d R_a = MeanAlignmentRotation(names, estimated, ground_truth);
+  for (const auto& n : names) {
+    const Eigen::Matrix3d E = CameraFrameError(estimated.at(n), ground_truth.at(n), R_a);
+    if (RotationAngleDeg(kHalfTurnAboutZ * E) < kHalfTurnToleranceDeg) {
+      ground_truth[n] = TurnedInImagePlane(ground_truth.at(n));
+      e.turned_in_image_plane.push_back(n);
     }
   }
   Eigen::Matrix3Xd src(3, names.size()), dst(3, names.size());
@@ -124,7 +122,9 @@ PoseErrors ComputePoseErrors(const NamedPoses& estimated, const NamedPoses& grou
     dst.col(i) = ground_truth.at(names[i]).Center();
   }
   Similarity3 sim;
-  sim.R = MeanAlignmentRotation(names, estimated, ground_truth);
+  // Again over the turned ground truth, where any was turned.
+  sim.R = e.turned_in_image_plane.empty() ? R_a
+                                          : MeanAlignmentRotation(names, estimated, ground_truth);
   // Scale and translation: least squares over the centres given that rotation.
   const Eigen::Vector3d mu_s = src.rowwise().mean(), mu_d = dst.rowwise().mean();
   const Eigen::Matrix3Xd rs = sim.R * (src.colwise() - mu_s);

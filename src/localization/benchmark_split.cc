@@ -34,15 +34,20 @@ std::vector<ReferenceImage> ReadStrechaFolder(const std::string& dir) {
   return out;
 }
 
+// An image's size (0 x 0 when it cannot be read), for ground truth that does not give it.
+cv::Size ImageSize(const std::string& image) {
+  return cv::imread(image, cv::IMREAD_UNCHANGED).size();
+}
+
 // Middlebury's par file; the image sizes from the images themselves.
 std::vector<ReferenceImage> ReadMiddleburyPar(const std::string& path, const std::string& image_path) {
   std::vector<ReferenceImage> out;
   for (const MiddleburyCamera& c : ReadMiddleburyParFile(path)) {
     const std::string image = (fs::path(image_path) / c.name).string();
-    const cv::Mat header = cv::imread(image, cv::IMREAD_UNCHANGED);
-    HDDNET_CHECK(!header.empty(), path, ":", c.line_number, ": cannot read the image ", image,
+    const cv::Size size = ImageSize(image);
+    HDDNET_CHECK(!size.empty(), path, ":", c.line_number, ": cannot read the image ", image,
                  " (its size is the camera's)");
-    out.push_back({PinholeIntrinsics(c.name, c.K, header.cols, header.rows), c.pose});
+    out.push_back({PinholeIntrinsics(c.name, c.K, size.width, size.height), c.pose});
   }
   return out;
 }
@@ -55,11 +60,11 @@ std::vector<ReferenceImage> ReadNerf(const std::string& path, const std::string&
     uint64_t w = c.width, h = c.height;
     if (w == 0 || h == 0) {
       const std::string image = (fs::path(image_path) / c.name).string();
-      const cv::Mat header = cv::imread(image, cv::IMREAD_UNCHANGED);
-      HDDNET_CHECK(!header.empty(), path, ": frame ", c.name, " has no \"w\" and \"h\" and the "
+      const cv::Size size = ImageSize(image);
+      HDDNET_CHECK(!size.empty(), path, ": frame ", c.name, " has no \"w\" and \"h\" and the "
                    "image ", image, " cannot be read (its size is the camera's)");
-      w = header.cols;
-      h = header.rows;
+      w = size.width;
+      h = size.height;
     }
     ImageIntrinsics in = PinholeIntrinsics(c.name, c.K, w, h);
     if (c.k1 != 0 || c.k2 != 0 || c.p1 != 0 || c.p2 != 0) {

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "testing/test_dir.h"
 #include "util/error.h"
 
 namespace hddnet {
@@ -13,12 +14,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path TestDir(const std::string& name) {
-  const fs::path dir = fs::path(HDDNET_TEST_TMP_DIR) / "geometry" / name;
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  return dir;
-}
+fs::path TestDir(const std::string& name) { return testing::FreshTestDir("geometry/" + name); }
 
 void WriteMatrix(std::ostream& f, const Eigen::Matrix4d& m) {
   f << "[";
