@@ -283,7 +283,8 @@ for scene in $SCENES; do
     ROWS=""; JSON_ENTRIES=""; PICS=""; SEED_ROWS=""; TIME_ROWS=""
     rm -rf "$w"; mkdir -p "$w/sparse"
     log="$w/pipeline.log"; db="$w/database.db"
-    (cd "$imgs" && find . -maxdepth 1 -type f \( -iname '*.jpg' -o -iname '*.jpeg' -o -iname '*.png' -o -iname '*.ppm' -o -iname '*.pgm' -o -iname '*.tif' -o -iname '*.bmp' \) | sed 's|^\./||' | sort) > "$w/image_list.txt"
+    # -L: links are followed, since datasets are often linked in.
+    (cd "$imgs" && find -L . -maxdepth 1 -type f \( -iname '*.jpg' -o -iname '*.jpeg' -o -iname '*.png' -o -iname '*.ppm' -o -iname '*.pgm' -o -iname '*.tif' -o -iname '*.bmp' \) | sed 's|^\./||' | sort) > "$w/image_list.txt"
     nimg=$(wc -l < "$w/image_list.txt")
     status="ok"; t_ext=""; t_match=""; t_ver=""; t_map=""
     kind="$method"; mpreset="$PRESET"  # hddnet-<preset>: HDD-Net with that preset

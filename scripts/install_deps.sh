@@ -17,7 +17,7 @@ $SUDO apt-get install -y -qq --no-install-recommends \
   libexif-dev \
   libhdf5-dev \
   libgtest-dev \
-  gnuplot-nox bc time \
+  gnuplot-nox bc time python3 \
   clang libclang-rt-14-dev \
   slurm-wlm munge \
   > /dev/null

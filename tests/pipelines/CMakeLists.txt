@@ -12,3 +12,12 @@ add_test(NAME Pipelines.BenchScriptsRunEndToEnd
                  ${PROJECT_SOURCE_DIR})
 set_tests_properties(Pipelines.BenchScriptsRunEndToEnd PROPERTIES
                      TIMEOUT ${HDDNET_TEST_TIMEOUT} SKIP_RETURN_CODE 77)
+
+# The Middlebury scene with its upside-down views' cameras turned (the ground truth for
+# --intrinsics ground_truth on templeRing): projections turned, the rest unchanged.
+find_program(PYTHON3_EXECUTABLE python3 REQUIRED)
+add_test(NAME Pipelines.MiddleburyTurnedSceneTurnsTheUpsideDownCameras
+         COMMAND ${PYTHON3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/middlebury_turned_scene_test.py
+                 ${PROJECT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/test_tmp/middlebury_turned_scene)
+set_tests_properties(Pipelines.MiddleburyTurnedSceneTurnsTheUpsideDownCameras PROPERTIES
+                     TIMEOUT ${HDDNET_TEST_TIMEOUT})

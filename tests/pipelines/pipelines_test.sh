@@ -19,6 +19,9 @@ cell() { echo "$1" | awk -F'|' -v i="$2" '{gsub(/ /, "", $(i + 1)); print $(i + 
 
 # ETH protocol: 8 views, SIFT cut to the same budget beside HDD-Net.
 "$HDD" generate_scene --output_path "$TMP/scene" --num_images 8 > /dev/null
+# Images linked in, as datasets often are: the driver follows the links.
+mv "$TMP/scene/images" "$TMP/scene_images"; mkdir "$TMP/scene/images"
+for f in "$TMP/scene_images"/*; do ln -s "$f" "$TMP/scene/images/"; done
 bash "$SRC/pipelines/eth_benchmark.sh" --output_path "$TMP/eth" --scenes "$TMP/scene" \
   --methods "sift_cut hddnet hddnet-sfm" --build_path "$BUILD" --max_num_features 1024 \
   --max_image_size 640 --num_threads 1 --seeds 2 > "$TMP/eth.log" 2>&1 || { cat "$TMP/eth.log"; fail "eth_benchmark.sh"; }
