@@ -97,6 +97,9 @@ void OptionManager::AddExtractionOptions(int argc, char** argv, HDDNetExtraction
   Add("HDDNetExtraction.pyramid_factor", &e->pyramid_factor, "scale factor between levels");
   Add("HDDNetExtraction.num_levels_down", &e->num_levels_down, "pyramid levels below the image");
   Add("HDDNetExtraction.num_levels_up", &e->num_levels_up, "pyramid levels above the image");
+  Add("HDDNetExtraction.upsample_below", &e->upsample_below,
+      "images whose longer side is below this are also detected up to twice their size, "
+      "as SIFT's first octave (0: num_levels_up at every size)");
   AddBool("HDDNetExtraction.single_scale", &e->single_scale,
           "the image alone, no pyramid (Key.Net-TI style)");
   AddBool("HDDNetExtraction.describe_each_level", &e->describe_each_level,

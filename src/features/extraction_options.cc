@@ -21,8 +21,9 @@ void HDDNetExtractionOptions::Check() const {
   HDDNET_CHECK(pyramid_factor > 1.0, "--HDDNetExtraction.pyramid_factor must be > 1");
   HDDNET_CHECK(num_levels_down >= 0 && num_levels_down <= 16,
                "--HDDNetExtraction.num_levels_down must be in [0, 16]");
-  HDDNET_CHECK(num_levels_up >= 0 && num_levels_up <= 3,
-               "--HDDNetExtraction.num_levels_up must be in [0, 3]");
+  HDDNET_CHECK(num_levels_up >= 0 && num_levels_up <= kMaxLevelsUp,
+               "--HDDNetExtraction.num_levels_up must be in [0, ", kMaxLevelsUp, "]");
+  HDDNET_CHECK(upsample_below >= 0, "--HDDNetExtraction.upsample_below must be >= 0 (0: off)");
   HDDNET_CHECK(nms_size >= 1 && nms_size % 2 == 1, "--HDDNetExtraction.nms_size must be odd");
   HDDNET_CHECK(nms_reference_size >= 0,
                "--HDDNetExtraction.nms_reference_size must be >= 0 (0: a fixed window)");
@@ -51,6 +52,14 @@ void HDDNetExtractionOptions::Check() const {
                "--HDDNetExtraction.descriptor_int8 1 is for the CPU (use 0 or auto with use_gpu)");
   HDDNET_CHECK(int8_clip > 0 && std::isfinite(int8_clip),
                "--HDDNetExtraction.int8_clip must be a positive number, got ", int8_clip);
+}
+
+int HDDNetExtractionOptions::EffectiveLevelsUp(int longer_side) const {
+  if (longer_side >= upsample_below) return num_levels_up;
+  // The levels that reach twice the size (the tolerance: two of sqrt(2) make exactly 2).
+  const int to_double =
+      static_cast<int>(std::ceil(std::log(2.0) / std::log(pyramid_factor) - 1e-9));
+  return std::max(num_levels_up, std::min(to_double, kMaxLevelsUp));
 }
 
 int HDDNetExtractionOptions::EffectiveNmsSize(int input_longer_side) const {
@@ -95,6 +104,7 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
   pyramid_factor = d.pyramid_factor;
   num_levels_down = d.num_levels_down;
   num_levels_up = d.num_levels_up;
+  upsample_below = d.upsample_below;
   single_scale = d.single_scale;
   describe_each_level = d.describe_each_level;
   precision = d.precision;
@@ -108,6 +118,7 @@ void HDDNetExtractionOptions::ApplyPreset(const std::string& name) {
   if (name == "default") return;
   if (name == "release") {
     num_levels_up = 1;
+    upsample_below = 0;
     precision = "fp32";
     min_contrast = min_contrast_noise_ratio = edge_ratio = min_score_ratio = 0;
     frame_border = false;
@@ -144,6 +155,8 @@ std::string HDDNetExtractionOptions::FeatureAffectingText() const {
   // Absent at the release's 1: databases written before the option existed resume.
   if (level_quota_exponent != 1.0) os << ";level_quota_exponent=" << level_quota_exponent;
   // Absent at 0 (the release), for the same reason.
+  // Absent at 0 (num_levels_up at every size, as before the option existed).
+  if (upsample_below > 0) os << ";upsample_below=" << upsample_below;
   if (cross_level_radius != 0.0) os << ";cross_level_radius=" << cross_level_radius;
   // Absent at quadratic (the only method before the option existed).
   if (subpixel_refinement && subpixel_method != "quadratic")
@@ -168,8 +181,10 @@ std::string HDDNetExtractionOptions::SchemeText() const {
   if (single_scale) {
     os << "single scale";
   } else {
-    os << "pyramid x" << pyramid_factor << " (" << num_levels_up << " up, " << num_levels_down
-       << " down), descriptor " << (describe_each_level ? "on each level" : "on the input image");
+    os << "pyramid x" << pyramid_factor << " (" << num_levels_up << " up";
+    if (upsample_below > 0) os << "; to x2 below " << upsample_below << " px";
+    os << ", " << num_levels_down << " down), descriptor "
+       << (describe_each_level ? "on each level" : "on the input image");
   }
   os << ", " << (subpixel_refinement ? "sub-pixel" : "integer") << " keypoints"
      << (subpixel_refinement && subpixel_method != "quadratic"

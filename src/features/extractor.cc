@@ -281,7 +281,7 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
     std::vector<cv::Mat> images;  // finest first
     const double f = options_.pyramid_factor;
     if (!options_.single_scale) {
-      for (int k = options_.num_levels_up; k >= 1; --k) {
+      for (int k = options_.EffectiveLevelsUp(std::max(base.cols, base.rows)); k >= 1; --k) {
         cv::Mat up;
         const double s = std::pow(f, k);
         cv::resize(base, up,

@@ -33,6 +33,16 @@ struct HDDNetExtractionOptions {
   double pyramid_factor = 1.4142135623730951;
   int num_levels_down = 5;
   int num_levels_up = 0;
+  // Images whose longer side is below this are also detected on levels above their
+  // resolution up to twice its size (x1.41 and x2 at the default factor; num_levels_up at
+  // least), as SIFT's first octave detects every image at twice its size. On templeRing
+  // (640x480) that halves the reprojection error and brings the pose errors to SIFT's;
+  // on Oxford's 765-1000 px images one level up lowered every group's MMA, hence a bound
+  // between the two (docs/extraction.md, "Small images"). 0: num_levels_up at every size.
+  int upsample_below = 720;
+  static constexpr int kMaxLevelsUp = 3;
+  // The levels above the image for an image (after max_image_size) of this longer side.
+  int EffectiveLevelsUp(int longer_side) const;
   // Single-scale: only the (possibly downscaled) input image, no pyramid at all.
   bool single_scale = false;
   // Run the descriptor on every pyramid level and describe each keypoint on its own
@@ -122,7 +132,7 @@ struct HDDNetExtractionOptions {
   // Named schemes, applied over the network resolution, pyramid, description,
   // precision and cross-level options:
   //   "default": the defaults above;
-  //   "release": the authors' extraction (1 level up, descriptor on each level, fp32,
+  //   "release": the authors' extraction (1 level up at every size, descriptor on each level, fp32,
   //              none of the selection's contrast, edge, score and frame tests, and a
   //              fixed NMS window);
   //   "fast":    the default on images downscaled to 896 px (max_image_size 896);

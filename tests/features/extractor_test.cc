@@ -135,11 +135,12 @@ TEST(Extractor, MultiScaleKeypointsCarryTheirLevelScaleInOriginalPixels) {
     FeatureDescriptors desc;
     ex->Extract(img, cv::Mat(), &kps, &desc);
     ASSERT_FALSE(kps.empty());
-    // Level l spans sqrt(2)^(l - num_levels_up) original pixels (the release has 1
-    // up-level, the default none), up to the rounding of level sizes.
+    // Level l spans sqrt(2)^(l - levels up) original pixels (the release has 1 up-level,
+    // the default 2 on an image this small), up to the rounding of level sizes.
     std::set<int> levels;
     for (const auto& k : kps) {
-      EXPECT_NEAR(k.scale, std::pow(std::sqrt(2.0), k.level - o.num_levels_up), 0.02 * k.scale)
+      EXPECT_NEAR(k.scale, std::pow(std::sqrt(2.0), k.level - o.EffectiveLevelsUp(320)),
+                  0.02 * k.scale)
           << preset << " level " << k.level;
       levels.insert(k.level);
     }
@@ -166,6 +167,7 @@ TEST(Extractor, LevelQuotaExponentSetsKeypointsPerLevel) {
   for (double e : {1.0, 0.0}) {
     auto o = TestOptions();
     o.level_quota_exponent = e;
+    o.upsample_below = 0;  // the six levels from the image down
     o.max_num_features = 60;
     auto ex = FeatureExtractor::Create(o);
     FeatureKeypoints kps;
@@ -380,6 +382,7 @@ TEST(ExtractionOptions, PresetsSetTheSchemeOnly) {
   o.max_num_features = 500;
   o.ApplyPreset("release");
   EXPECT_EQ(o.num_levels_up, 1);
+  EXPECT_EQ(o.upsample_below, 0);  // the authors' one level up at every size
   EXPECT_TRUE(o.describe_each_level);
   EXPECT_EQ(o.precision, "fp32");
   EXPECT_EQ(o.max_num_features, 500);  // not a scheme option: kept
@@ -396,6 +399,7 @@ TEST(ExtractionOptions, PresetsSetTheSchemeOnly) {
   EXPECT_TRUE(o.frame_border);
   EXPECT_EQ(o.nms_reference_size, HDDNetExtractionOptions().nms_reference_size);
   EXPECT_EQ(o.num_levels_up, 0);
+  EXPECT_EQ(o.upsample_below, HDDNetExtractionOptions().upsample_below);
   EXPECT_TRUE(o.describe_each_level);
   EXPECT_EQ(o.max_image_size, 896);
   o.ApplyPreset("default");
@@ -590,12 +594,62 @@ TEST(ExtractionOptions, SizeAwareNmsWindow) {
   EXPECT_THROW(o.Check(), Error);
 }
 
+TEST(ExtractionOptions, UpsampleBelowDetectsSmallImagesAtTwiceTheirSize) {
+  HDDNetExtractionOptions o;
+  o.num_levels_up = 0;
+  o.upsample_below = 0;  // off: num_levels_up at every size
+  EXPECT_EQ(o.EffectiveLevelsUp(320), 0);
+  o.upsample_below = 720;
+  EXPECT_EQ(o.EffectiveLevelsUp(640), 2);  // x1.41 and x2
+  EXPECT_EQ(o.EffectiveLevelsUp(719), 2);
+  EXPECT_EQ(o.EffectiveLevelsUp(720), 0);
+  EXPECT_EQ(o.EffectiveLevelsUp(1600), 0);
+  o.pyramid_factor = 2;  // one level is twice the size
+  EXPECT_EQ(o.EffectiveLevelsUp(640), 1);
+  o.pyramid_factor = 1.2;  // four would be 2.07x: at most kMaxLevelsUp
+  EXPECT_EQ(o.EffectiveLevelsUp(640), HDDNetExtractionOptions::kMaxLevelsUp);
+  o.pyramid_factor = std::sqrt(2.0);
+  o.num_levels_up = 3;  // a floor
+  EXPECT_EQ(o.EffectiveLevelsUp(640), 3);
+  EXPECT_EQ(o.EffectiveLevelsUp(1600), 3);
+  HDDNetExtractionOptions off;
+  off.upsample_below = 0;
+  EXPECT_NE(HDDNetExtractionOptions().FeatureAffectingText(), off.FeatureAffectingText());
+  HDDNetExtractionOptions release;
+  release.ApplyPreset("release");  // the authors' fixed level up
+  EXPECT_EQ(release.EffectiveLevelsUp(640), 1);
+  o.upsample_below = -1;
+  EXPECT_THROW(o.Check(), Error);
+}
+
+// The levels above a small image are really extracted (keypoints at scale 1/2 of a
+// 320 px image below upsample_below), and a larger image is left as it was.
+TEST(Extractor, UpsampleBelowDetectsAboveSmallImagesOnly) {
+  const std::vector<cv::Point3d> blobs = {{80.3, 120.6, 1.5}, {220.7, 110.2, 3.0}};
+  auto min_scale = [&](int w, int h, int upsample_below) {
+    auto o = TestOptions();
+    o.upsample_below = upsample_below;
+    FeatureKeypoints kps;
+    FeatureDescriptors desc;
+    FeatureExtractor::Create(o)->Extract(BlobImage(w, h, blobs), cv::Mat(), &kps, &desc);
+    EXPECT_FALSE(kps.empty());
+    float s = 1e9f;
+    for (const auto& k : kps) s = std::min(s, k.scale);
+    return s;
+  };
+  EXPECT_NEAR(min_scale(320, 240, 0), 1.0, 0.02);
+  EXPECT_NEAR(min_scale(320, 240, 640), 0.5, 0.01);
+  EXPECT_NEAR(min_scale(700, 300, 640), 1.0, 0.02);
+}
+
 // The coordinate convention, level by level: an image and its exact half-size copy
 // (2x2 box averages, so x = 2 x_half in COLMAP's corner-origin convention) give the same
 // places, and a keypoint of the copy's level l, doubled, lands on the original's level
 // l + 2 keypoint without a systematic offset. Pixel centres at integers (x = u, not
-// u + 0.5) would put the doubled copy's keypoints 0.5 px off on every level. Measured
-// here: below 0.03 px on levels 0-3.
+// u + 0.5) would put the doubled copy's keypoints 0.5 px off on every level. The copy
+// (640 px, below upsample_below) is also detected at x1.41 and x2: its levels 0-1 check
+// the levels above an image. Measured here: below 0.03 px on the copy's levels 0-4; levels
+// with fewer than 100 pairs are not checked (their mean's standard error is ~0.02 px).
 TEST(Extractor, HalfSizeCopyHasNoOffsetOnAnyLevel) {
   const std::string model = FindDefaultModelFile(nets::kDefaultModelFileName);
   if (model.empty()) GTEST_SKIP() << "no shipped model";
@@ -623,7 +677,7 @@ TEST(Extractor, HalfSizeCopyHasNoOffsetOnAnyLevel) {
   }
   int levels_checked = 0;
   for (const auto& [level, rs] : residuals) {
-    if (rs.size() < 30) continue;
+    if (rs.size() < 100) continue;
     cv::Point2d mean(0, 0);
     for (const auto& r : rs) mean += r;
     mean /= static_cast<double>(rs.size());
@@ -633,7 +687,7 @@ TEST(Extractor, HalfSizeCopyHasNoOffsetOnAnyLevel) {
               << ", " << mean.y << ") px\n";
     ++levels_checked;
   }
-  EXPECT_GE(levels_checked, 3);
+  EXPECT_GE(levels_checked, 4);
 }
 
 // The int8 descriptor (the shipped model, a textured image): the detector is untouched, so
@@ -685,7 +739,9 @@ TEST(ExtractionOptions, Int8AutoFollowsTheResolvedPrecision) {
   EXPECT_EQ(o.ResolvedDescriptorInt8(),
             o.ResolvedPrecision() == "fp32" && CpuIsaAllowed(CpuIsa::kAvx2));
   // Where it resolves to int8, the engine is there (the extractor would refuse otherwise).
-  if (o.ResolvedDescriptorInt8()) EXPECT_TRUE(nets::QuantizedConvChain::Available());
+  if (o.ResolvedDescriptorInt8()) {
+    EXPECT_TRUE(nets::QuantizedConvChain::Available());
+  }
   EXPECT_EQ(o.FeatureAffectingText().find("descriptor_int8") != std::string::npos,
             o.ResolvedDescriptorInt8());
   o.precision = "fp32";
