@@ -154,9 +154,9 @@ std::string HDDNetExtractionOptions::FeatureAffectingText() const {
      << ";subpixel_refinement=" << subpixel_refinement;
   // Absent at the release's 1: databases written before the option existed resume.
   if (level_quota_exponent != 1.0) os << ";level_quota_exponent=" << level_quota_exponent;
-  // Absent at 0 (the release), for the same reason.
   // Absent at 0 (num_levels_up at every size, as before the option existed).
   if (upsample_below > 0) os << ";upsample_below=" << upsample_below;
+  // Absent at 0 (the release), for the same reason.
   if (cross_level_radius != 0.0) os << ";cross_level_radius=" << cross_level_radius;
   // Absent at quadratic (the only method before the option existed).
   if (subpixel_refinement && subpixel_method != "quadratic")

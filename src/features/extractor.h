@@ -36,9 +36,9 @@ struct HDDNetExtractionOptions {
   // Images whose longer side is below this are also detected on levels above their
   // resolution up to twice its size (x1.41 and x2 at the default factor; num_levels_up at
   // least), as SIFT's first octave detects every image at twice its size. On templeRing
-  // (640x480) that halves the reprojection error and brings the pose errors to SIFT's;
-  // on Oxford's 765-1000 px images one level up lowered every group's MMA, hence a bound
-  // between the two (docs/extraction.md, "Small images"). 0: num_levels_up at every size.
+  // (640x480) that halves the reprojection error and brings the position error to SIFT
+  // cut's (rotation 1.16x); on Oxford's 765-1000 px images one level up lowered every
+  // group's MMA, hence a bound between the two (docs/extraction.md, "Small images"). 0: num_levels_up at every size.
   int upsample_below = 720;
   static constexpr int kMaxLevelsUp = 3;
   // The levels above the image for an image (after max_image_size) of this longer side.
@@ -132,9 +132,9 @@ struct HDDNetExtractionOptions {
   // Named schemes, applied over the network resolution, pyramid, description,
   // precision and cross-level options:
   //   "default": the defaults above;
-  //   "release": the authors' extraction (1 level up at every size, descriptor on each level, fp32,
-  //              none of the selection's contrast, edge, score and frame tests, and a
-  //              fixed NMS window);
+  //   "release": the authors' extraction (1 level up at every size, descriptor on each
+  //              level, fp32, none of the selection's contrast, edge, score and frame
+  //              tests, and a fixed NMS window);
   //   "fast":    the default on images downscaled to 896 px (max_image_size 896);
   //   "sfm":     the default with cross_level_radius 2 (for reconstruction).
   // Other options keep their values. Throws Error naming the known presets.
