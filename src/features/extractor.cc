@@ -258,7 +258,7 @@ class HDDNetFeatureExtractor : public FeatureExtractor {
   int descriptor_dim() const override { return info_.config.descriptor.dim; }
 
  private:
-  // The release's pyramid: the (possibly downscaled) image, num_levels_up levels
+  // The release's pyramid: the (possibly downscaled) image, EffectiveLevelsUp levels
   // upsampled by the factor (bilinear, no smoothing) and num_levels_down levels each
   // smoothed (sigma = 2 * factor / 6, as skimage's pyramid_reduce) and reduced from the
   // previous one. Every level is divided by the image maximum and cropped to a multiple

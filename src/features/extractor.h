@@ -38,7 +38,8 @@ struct HDDNetExtractionOptions {
   // least), as SIFT's first octave detects every image at twice its size. On templeRing
   // (640x480) that halves the reprojection error and brings the position error to SIFT
   // cut's (rotation 1.16x); on Oxford's 765-1000 px images one level up lowered every
-  // group's MMA, hence a bound between the two (docs/extraction.md, "Small images"). 0: num_levels_up at every size.
+  // group's MMA, hence a bound between the two (docs/extraction.md, "Small images").
+  // 0: num_levels_up at every size.
   int upsample_below = 720;
   static constexpr int kMaxLevelsUp = 3;
   // The levels above the image for an image (after max_image_size) of this longer side.
